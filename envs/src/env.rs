@@ -1,0 +1,521 @@
+//! One environment: a robot world, its randomisation, commands, timers, rewards and observations.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::math::{Rotation, Vector};
+use rapier3d::prelude::SharedShape;
+use serde::Serialize;
+
+use crate::config::EnvConfig;
+use crate::layout::{ObservationLayout, NUM_HEIGHT_POINTS, NUM_JOINTS};
+use crate::observations::{self, FrameInputs};
+use crate::rewards;
+use crate::robot::RobotDescription;
+use crate::sim::{BaseState, RobotWorld};
+use crate::terrain::Terrain;
+
+/// Read-only data shared by every env of a vector.
+pub struct EnvShared {
+    /// The configuration.
+    pub config: EnvConfig,
+    /// The robot.
+    pub robot: RobotDescription,
+    /// The terrain (height function and tile origins).
+    pub terrain: Terrain,
+    /// The ground's collision shape, shared by every world (`None`: a plane).
+    pub ground_shape: Option<(SharedShape, [f32; 3])>,
+    /// Observation layout of the stage.
+    pub layout: ObservationLayout,
+    /// Default joint positions, rad, shape [12].
+    pub q0: Vec<f32>,
+    /// Height-scan points in the yaw-aligned base frame, m, shape [187][2].
+    pub scan_points: Vec<[f32; 2]>,
+}
+
+/// Why an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndReason {
+    /// The episode reached its length (bootstrapped, not a failure).
+    TimeOut,
+    /// The trunk touched the terrain.
+    BaseContact,
+    /// The base tilted beyond the limit.
+    Tilt,
+    /// The physics produced a non-finite or runaway state; the env was reset and counted.
+    BlowUp,
+}
+
+/// What a curriculum needs from a finished episode.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct EpisodeReport {
+    /// Env index.
+    pub env_id: usize,
+    /// Policy steps in the episode.
+    pub length_steps: u32,
+    /// Horizontal distance from the spawn point to the final base position, m.
+    pub distance_m: f32,
+    /// Mean commanded planar speed over the episode, m/s.
+    pub mean_command_speed: f32,
+    /// Sum of the weighted, dt-scaled lin-velocity tracking reward.
+    pub tracking_lin_vel_sum: f32,
+    /// Sum of the weighted, dt-scaled yaw tracking reward.
+    pub tracking_ang_vel_sum: f32,
+    /// Undiscounted return.
+    pub return_sum: f32,
+    /// Why it ended.
+    pub reason: EndReason,
+    /// Terrain level the episode ran on.
+    pub terrain_level: usize,
+    /// Terrain column the episode ran on.
+    pub terrain_column: usize,
+}
+
+/// Mutable output slices of one env inside the vector's flat buffers.
+pub struct EnvSlices<'a> {
+    /// Actor frame (noisy), shape [frame_size].
+    pub frame: &'a mut [f32],
+    /// Encoder history, newest first, shape [6 * frame_size].
+    pub history: &'a mut [f32],
+    /// Critic observation (noise-free), shape [critic_size].
+    pub critic: &'a mut [f32],
+    /// Critic observation of the state the episode ended in (valid where done), shape [critic_size].
+    pub terminal_critic: &'a mut [f32],
+    /// Reward of the step.
+    pub reward: &'a mut f32,
+    /// 1 where the episode ended at this step.
+    pub done: &'a mut u8,
+    /// 1 where it ended by time-out (to bootstrap).
+    pub time_out: &'a mut u8,
+}
+
+#[derive(Default, Clone)]
+struct EpisodeSums {
+    tracking_lin_vel: f32,
+    tracking_ang_vel: f32,
+    total: f32,
+    command_speed: f32,
+}
+
+/// One environment's state.
+pub struct Env {
+    /// Env index in its vector.
+    pub id: usize,
+    world: RobotWorld,
+    rng: ChaCha8Rng,
+    level: usize,
+    column: usize,
+    pending_level: Option<usize>,
+    spawn_xy: [f32; 2],
+    commands: [f32; 3],
+    episode_step: u32,
+    steps_since_push: u32,
+    external_force: Vector,
+    q: [f32; NUM_JOINTS],
+    dq: [f32; NUM_JOINTS],
+    dq_last: [f32; NUM_JOINTS],
+    actions: [f32; NUM_JOINTS],
+    last_actions: [f32; NUM_JOINTS],
+    last_last_actions: [f32; NUM_JOINTS],
+    torques: [f32; NUM_JOINTS],
+    sums: EpisodeSums,
+    blow_ups: u64,
+}
+
+/// Derived quantities of the current state, computed once per step.
+struct Kinematics {
+    base: BaseState,
+    lin_vel: [f32; 3],
+    ang_vel: [f32; 3],
+    gravity: [f32; 3],
+    heights: [f32; NUM_HEIGHT_POINTS],
+}
+
+fn to_array(vector: Vector) -> [f32; 3] {
+    [vector.x, vector.y, vector.z]
+}
+
+fn yaw_of(rotation: Rotation) -> f32 {
+    let (x, y, z, w) = (rotation.x, rotation.y, rotation.z, rotation.w);
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+impl Env {
+    /// Creates env `id` with its own random stream and resets it.
+    pub fn new(id: usize, shared: &EnvShared) -> Self {
+        let config = &shared.config;
+        let ground = shared.terrain.collider_builder(shared.ground_shape.as_ref());
+        let world = RobotWorld::new(&shared.robot, ground, &config.sim);
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        rng.set_stream(id as u64 + 1);
+        let columns = shared.terrain.num_columns();
+        let column = (id * columns / config.num_envs.max(1)).min(columns - 1);
+        let max_level = config.terrain.max_initial_level.min(shared.terrain.num_levels() - 1);
+        let level = rng.random_range(0..=max_level);
+        let mut env = Self {
+            id,
+            world,
+            rng,
+            level,
+            column,
+            pending_level: None,
+            spawn_xy: [0.0; 2],
+            commands: [0.0; 3],
+            episode_step: 0,
+            steps_since_push: 0,
+            external_force: Vector::ZERO,
+            q: [0.0; NUM_JOINTS],
+            dq: [0.0; NUM_JOINTS],
+            dq_last: [0.0; NUM_JOINTS],
+            actions: [0.0; NUM_JOINTS],
+            last_actions: [0.0; NUM_JOINTS],
+            last_last_actions: [0.0; NUM_JOINTS],
+            torques: [0.0; NUM_JOINTS],
+            sums: EpisodeSums::default(),
+            blow_ups: 0,
+        };
+        env.reset(shared);
+        env
+    }
+
+    /// Terrain level the env runs on now.
+    pub fn terrain_level(&self) -> usize {
+        self.level
+    }
+
+    /// Terrain column of the env.
+    pub fn terrain_column(&self) -> usize {
+        self.column
+    }
+
+    /// Sets the level used from the next reset on (the learner's curriculum).
+    pub fn set_pending_level(&mut self, level: usize) {
+        self.pending_level = Some(level);
+    }
+
+    /// Number of physics blow-ups this env has recovered from.
+    pub fn blow_ups(&self) -> u64 {
+        self.blow_ups
+    }
+
+    /// Current velocity command (vx m/s, vy m/s, yaw rate rad/s).
+    pub fn commands(&self) -> [f32; 3] {
+        self.commands
+    }
+
+    /// Overrides the velocity command (evaluations).
+    pub fn set_commands(&mut self, commands: [f32; 3]) {
+        self.commands = commands;
+    }
+
+    /// Joint torques of the last physics step, N m, shape [12].
+    pub fn torques(&self) -> &[f32; NUM_JOINTS] {
+        &self.torques
+    }
+
+    /// The robot world (read access for tests and tools).
+    pub fn world(&self) -> &RobotWorld {
+        &self.world
+    }
+
+    /// Mutable robot world (tests and tools).
+    pub fn world_mut(&mut self) -> &mut RobotWorld {
+        &mut self.world
+    }
+
+    fn sample_commands(&mut self, shared: &EnvShared) {
+        let commands = &shared.config.commands;
+        let vx = sample(&mut self.rng, commands.lin_vel_x);
+        let vy = sample(&mut self.rng, commands.lin_vel_y);
+        let yaw = sample(&mut self.rng, commands.ang_vel_yaw);
+        let planar_small = (vx * vx + vy * vy).sqrt() < commands.zero_below;
+        self.commands = if planar_small { [0.0, 0.0, yaw] } else { [vx, vy, yaw] };
+    }
+
+    /// Resets the env: new level (if set), domain randomisation, pose, command, timers.
+    pub fn reset(&mut self, shared: &EnvShared) {
+        let config = &shared.config;
+        let randomization = &config.randomization;
+        if let Some(level) = self.pending_level.take() {
+            self.level = level.min(shared.terrain.num_levels() - 1);
+        }
+        let origin = shared.terrain.origin(self.level, self.column);
+        let offset = randomization.xy_offset_m;
+        let (dx, dy) = (sample(&mut self.rng, [-offset, offset]), sample(&mut self.rng, [-offset, offset]));
+        let position = Vector::new(origin[0] + dx, origin[1] + dy, origin[2] + shared.robot.spawn_height);
+        let mut q = [0.0; NUM_JOINTS];
+        for (joint, value) in q.iter_mut().enumerate() {
+            *value = shared.q0[joint] * sample(&mut self.rng, randomization.joint_position_scale);
+        }
+        let speed = randomization.base_velocity;
+        let mut velocity = [0.0f32; 6];
+        for value in &mut velocity {
+            *value = sample(&mut self.rng, [-speed, speed]);
+        }
+        let linvel = Vector::new(velocity[0], velocity[1], velocity[2]);
+        let angvel = Vector::new(velocity[3], velocity[4], velocity[5]);
+        self.world.set_state(position, Rotation::IDENTITY, &q, linvel, angvel);
+
+        let shift = randomization.com_shift_m;
+        let com_shift = Vector::new(
+            sample(&mut self.rng, [-shift, shift]),
+            sample(&mut self.rng, [-shift, shift]),
+            sample(&mut self.rng, [-shift, shift]),
+        );
+        let added_mass = sample(&mut self.rng, randomization.added_mass_kg);
+        self.world.set_base_payload(added_mass, com_shift);
+        let force = randomization.external_force_n;
+        self.external_force = Vector::new(
+            sample(&mut self.rng, [-force, force]),
+            sample(&mut self.rng, [-force, force]),
+            sample(&mut self.rng, [-force, force]),
+        );
+        let friction = sample(&mut self.rng, randomization.friction);
+        self.world.set_friction(friction);
+
+        self.sample_commands(shared);
+        self.spawn_xy = [position.x, position.y];
+        self.episode_step = 0;
+        self.steps_since_push = 0;
+        self.actions = [0.0; NUM_JOINTS];
+        self.last_actions = [0.0; NUM_JOINTS];
+        self.last_last_actions = [0.0; NUM_JOINTS];
+        self.torques = [0.0; NUM_JOINTS];
+        self.sums = EpisodeSums::default();
+        self.world.joint_state(&mut self.q, &mut self.dq);
+        self.dq_last = self.dq;
+    }
+
+    fn kinematics(&self, shared: &EnvShared) -> Kinematics {
+        let base = self.world.base_state();
+        let inverse = base.rotation.inverse();
+        let yaw = yaw_of(base.rotation);
+        let (sin_yaw, cos_yaw) = yaw.sin_cos();
+        let mut heights = [0.0; NUM_HEIGHT_POINTS];
+        for (height, point) in heights.iter_mut().zip(&shared.scan_points) {
+            let x = base.position.x + cos_yaw * point[0] - sin_yaw * point[1];
+            let y = base.position.y + sin_yaw * point[0] + cos_yaw * point[1];
+            *height = shared.terrain.height_at(x, y);
+        }
+        Kinematics {
+            lin_vel: to_array(inverse * base.linear_velocity),
+            ang_vel: to_array(inverse * base.angular_velocity),
+            gravity: to_array(inverse * Vector::new(0.0, 0.0, -1.0)),
+            base,
+            heights,
+        }
+    }
+
+    /// Runs the PD loop for one policy step with joint targets q0 + scale (a_nom + a_res).
+    fn simulate(&mut self, shared: &EnvShared, residual: Option<&[f32]>) {
+        let config = &shared.config;
+        let mut targets = [0.0; NUM_JOINTS];
+        for joint in 0..NUM_JOINTS {
+            let residual_action = residual.map_or(0.0, |values| values[joint]);
+            targets[joint] = shared.q0[joint] + config.control.action_scale * (self.actions[joint] + residual_action);
+        }
+        self.dq_last = self.dq;
+        for _ in 0..config.sim.decimation {
+            self.world.joint_state(&mut self.q, &mut self.dq);
+            for joint in 0..NUM_JOINTS {
+                self.torques[joint] =
+                    config.control.kp * (targets[joint] - self.q[joint]) - config.control.kd * self.dq[joint];
+            }
+            self.world.apply_torques(&mut self.torques, self.external_force);
+            self.world.step();
+        }
+        self.world.joint_state(&mut self.q, &mut self.dq);
+    }
+
+    fn blown_up(&self, kinematics: &Kinematics) -> bool {
+        let base = &kinematics.base;
+        let finite = base.position.is_finite()
+            && base.linear_velocity.is_finite()
+            && base.angular_velocity.is_finite()
+            && self.q.iter().chain(&self.dq).all(|value| value.is_finite());
+        !finite || base.linear_velocity.length() > 50.0 || base.angular_velocity.length() > 200.0
+    }
+
+    /// Reward of the step, from Table I (each term x weight x dt), and its tracking parts.
+    fn reward(&self, shared: &EnvShared, kinematics: &Kinematics, terminated: bool) -> (f32, f32, f32) {
+        let weights = &shared.config.rewards;
+        let dt = shared.config.policy_dt();
+        let sigma = weights.tracking_sigma;
+        let lin = weights.tracking_lin_vel
+            * rewards::tracking_lin_vel(
+                [self.commands[0], self.commands[1]],
+                [kinematics.lin_vel[0], kinematics.lin_vel[1]],
+                sigma,
+            );
+        let ang = weights.tracking_ang_vel * rewards::tracking_ang_vel(self.commands[2], kinematics.ang_vel[2], sigma);
+        let mean_height = kinematics.heights.iter().sum::<f32>() / NUM_HEIGHT_POINTS as f32;
+        let (foot_z, foot_speed) = self.feet_in_base_frame(&kinematics.base);
+        let penalties = weights.lin_vel_z * rewards::lin_vel_z(kinematics.lin_vel[2])
+            + weights.ang_vel_xy * rewards::ang_vel_xy(kinematics.ang_vel)
+            + weights.orientation * rewards::orientation(kinematics.gravity)
+            + weights.dof_acc * rewards::dof_acc(&self.dq, &self.dq_last, dt)
+            + weights.base_height
+                * rewards::base_height(kinematics.base.position.z, mean_height, weights.base_height_target)
+            + weights.foot_clearance * rewards::foot_clearance(foot_z, foot_speed, weights.foot_clearance_target)
+            + weights.action_rate * rewards::action_rate(&self.actions, &self.last_actions)
+            + weights.smoothness * rewards::smoothness(&self.actions, &self.last_actions, &self.last_last_actions)
+            + if terminated { weights.termination } else { 0.0 };
+        ((lin + ang + penalties) * dt, lin * dt, ang * dt)
+    }
+
+    fn feet_in_base_frame(&self, base: &BaseState) -> ([f32; 4], [f32; 4]) {
+        let (positions, velocities) = self.world.foot_kinematics();
+        let inverse = base.rotation.inverse();
+        let mut z = [0.0; 4];
+        let mut speed = [0.0; 4];
+        for foot in 0..4 {
+            z[foot] = (inverse * (positions[foot] - base.position)).z;
+            let relative = inverse * (velocities[foot] - base.linear_velocity);
+            speed[foot] = (relative.x * relative.x + relative.y * relative.y).sqrt();
+        }
+        (z, speed)
+    }
+
+    fn write_observations(
+        &mut self,
+        shared: &EnvShared,
+        kinematics: &Kinematics,
+        out: &mut EnvSlices,
+        fresh_history: bool,
+    ) {
+        let inputs = FrameInputs {
+            commands: self.commands,
+            ang_vel: kinematics.ang_vel,
+            gravity: kinematics.gravity,
+            q: &self.q,
+            dq: &self.dq,
+            q0: &shared.q0,
+            last_action: &self.actions,
+        };
+        let observation = &shared.config.observations;
+        observations::write_frame(&inputs, observation, None, out.frame, Some(&mut self.rng));
+        observations::push_history(out.history, out.frame, fresh_history);
+        observations::write_critic(
+            &inputs,
+            observation,
+            kinematics.lin_vel,
+            to_array(self.external_force),
+            kinematics.base.position.z,
+            &kinematics.heights,
+            out.critic,
+        );
+    }
+
+    /// Writes the observations of the freshly reset state (history filled with the first frame).
+    pub fn observe_reset(&mut self, shared: &EnvShared, out: &mut EnvSlices) {
+        let kinematics = self.kinematics(shared);
+        self.write_observations(shared, &kinematics, out, true);
+    }
+
+    /// One policy step with the raw nominal actions (and residual actions in stage 2).
+    pub fn step(
+        &mut self,
+        shared: &EnvShared,
+        nominal: &[f32],
+        residual: Option<&[f32]>,
+        mut out: EnvSlices,
+        reports: &mut Vec<EpisodeReport>,
+    ) {
+        let config = &shared.config;
+        let clip = config.control.clip_actions;
+        self.last_last_actions = self.last_actions;
+        self.last_actions = self.actions;
+        for (action, value) in self.actions.iter_mut().zip(nominal) {
+            *action = value.clamp(-clip, clip);
+        }
+        self.simulate(shared, residual);
+        self.episode_step += 1;
+        self.steps_since_push += 1;
+
+        let kinematics = self.kinematics(shared);
+        let blow_up = self.blown_up(&kinematics);
+        let tilt = (-kinematics.gravity[2]).clamp(-1.0, 1.0).acos();
+        let reason = if blow_up {
+            Some(EndReason::BlowUp)
+        } else if config.termination.base_contact && self.world.trunk_in_contact() {
+            Some(EndReason::BaseContact)
+        } else if tilt > config.termination.max_tilt_rad {
+            Some(EndReason::Tilt)
+        } else if self.episode_step >= config.max_episode_steps() {
+            Some(EndReason::TimeOut)
+        } else {
+            None
+        };
+        let terminated = matches!(reason, Some(EndReason::BaseContact | EndReason::Tilt));
+        let (reward, lin, ang) = if blow_up { (0.0, 0.0, 0.0) } else { self.reward(shared, &kinematics, terminated) };
+        *out.reward = reward;
+        self.sums.tracking_lin_vel += lin;
+        self.sums.tracking_ang_vel += ang;
+        self.sums.total += reward;
+        self.sums.command_speed += (self.commands[0].powi(2) + self.commands[1].powi(2)).sqrt();
+
+        let Some(reason) = reason else {
+            *out.done = 0;
+            *out.time_out = 0;
+            self.timers(shared);
+            self.write_observations(shared, &kinematics, &mut out, false);
+            return;
+        };
+        *out.done = 1;
+        *out.time_out = u8::from(reason == EndReason::TimeOut);
+        let position = kinematics.base.position;
+        reports.push(EpisodeReport {
+            env_id: self.id,
+            length_steps: self.episode_step,
+            distance_m: if blow_up {
+                0.0
+            } else {
+                ((position.x - self.spawn_xy[0]).powi(2) + (position.y - self.spawn_xy[1]).powi(2)).sqrt()
+            },
+            mean_command_speed: self.sums.command_speed / self.episode_step as f32,
+            tracking_lin_vel_sum: self.sums.tracking_lin_vel,
+            tracking_ang_vel_sum: self.sums.tracking_ang_vel,
+            return_sum: self.sums.total,
+            reason,
+            terrain_level: self.level,
+            terrain_column: self.column,
+        });
+        if blow_up {
+            self.blow_ups += 1;
+        } else {
+            // The terminal critic observation, for time-out bootstrapping and the HIM target.
+            self.write_observations(shared, &kinematics, &mut out, false);
+            out.terminal_critic.copy_from_slice(out.critic);
+        }
+        self.reset(shared);
+        self.observe_reset(shared, &mut out);
+        if blow_up {
+            out.terminal_critic.copy_from_slice(out.critic);
+        }
+    }
+
+    fn timers(&mut self, shared: &EnvShared) {
+        let config = &shared.config;
+        let dt = config.policy_dt();
+        let resample_steps = (config.commands.resample_interval_s / dt).round().max(1.0) as u32;
+        if self.episode_step % resample_steps == 0 {
+            self.sample_commands(shared);
+        }
+        let randomization = &config.randomization;
+        let push_steps = (randomization.push_interval_s / dt).round().max(1.0) as u32;
+        if randomization.pushes && self.steps_since_push >= push_steps {
+            self.steps_since_push = 0;
+            let speed = randomization.push_velocity;
+            let push = [sample(&mut self.rng, [-speed, speed]), sample(&mut self.rng, [-speed, speed])];
+            self.world.push_base(push);
+        }
+    }
+}
+
+/// Uniform sample in [low, high] (returns low when the range is empty).
+fn sample(rng: &mut ChaCha8Rng, range: [f32; 2]) -> f32 {
+    if range[1] <= range[0] {
+        return range[0];
+    }
+    rng.random_range(range[0]..=range[1])
+}

@@ -1,0 +1,97 @@
+//! Table I of the paper, one named function per term (unweighted; the env multiplies each by its
+//! weight and the policy dt, as legged_gym does, and does not clip the total at zero).
+//!
+//! Readings follow HIMLoco: orientation penalises ||g_xy||^2; body height is measured above the mean
+//! terrain height under the base; foot clearance compares each foot's z in the base frame with the
+//! target and weights the squared error by the foot's horizontal speed in the base frame.
+
+/// exp(-||cmd_xy - v_xy||^2 / sigma); velocities in the base frame, m/s.
+pub fn tracking_lin_vel(command_xy: [f32; 2], velocity_xy: [f32; 2], sigma: f32) -> f32 {
+    let error = (command_xy[0] - velocity_xy[0]).powi(2) + (command_xy[1] - velocity_xy[1]).powi(2);
+    (-error / sigma).exp()
+}
+
+/// exp(-(cmd_yaw - w_z)^2 / sigma); rad/s.
+pub fn tracking_ang_vel(command_yaw: f32, yaw_rate: f32, sigma: f32) -> f32 {
+    (-(command_yaw - yaw_rate).powi(2) / sigma).exp()
+}
+
+/// v_z^2, base frame, (m/s)^2.
+pub fn lin_vel_z(velocity_z: f32) -> f32 {
+    velocity_z * velocity_z
+}
+
+/// ||w_xy||^2, base frame, (rad/s)^2.
+pub fn ang_vel_xy(angular_velocity: [f32; 3]) -> f32 {
+    angular_velocity[0].powi(2) + angular_velocity[1].powi(2)
+}
+
+/// ||g_xy||^2 of the projected gravity (unit vector in the base frame).
+pub fn orientation(projected_gravity: [f32; 3]) -> f32 {
+    projected_gravity[0].powi(2) + projected_gravity[1].powi(2)
+}
+
+/// ||ddq||^2 with ddq = (dq - dq_last) / dt, (rad/s^2)^2.
+pub fn dof_acc(dq: &[f32], dq_last: &[f32], dt: f32) -> f32 {
+    dq.iter().zip(dq_last).map(|(now, last)| ((now - last) / dt).powi(2)).sum()
+}
+
+/// (h_target - h)^2 with h = base z minus the mean terrain height of the scan, m^2.
+pub fn base_height(base_z: f32, mean_terrain_height: f32, target: f32) -> f32 {
+    (target - (base_z - mean_terrain_height)).powi(2)
+}
+
+/// sum_i (p_target - p_z^i)^2 * ||v_xy^i||; foot positions and velocities in the base frame.
+pub fn foot_clearance(foot_z_base: [f32; 4], foot_speed_xy_base: [f32; 4], target: f32) -> f32 {
+    foot_z_base.iter().zip(foot_speed_xy_base).map(|(z, speed)| (target - z).powi(2) * speed).sum()
+}
+
+/// ||a_t - a_{t-1}||^2 of the raw policy outputs.
+pub fn action_rate(action: &[f32], last_action: &[f32]) -> f32 {
+    action.iter().zip(last_action).map(|(now, last)| (now - last).powi(2)).sum()
+}
+
+/// ||a_t - 2 a_{t-1} + a_{t-2}||^2 of the raw policy outputs.
+pub fn smoothness(action: &[f32], last_action: &[f32], last_last_action: &[f32]) -> f32 {
+    action
+        .iter()
+        .zip(last_action)
+        .zip(last_last_action)
+        .map(|((now, last), before)| (now - 2.0 * last + before).powi(2))
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(actual: f32, expected: f32) {
+        assert!((actual - expected).abs() < 1e-6 * expected.abs().max(1.0), "{actual} != {expected}");
+    }
+
+    #[test]
+    fn tracking_terms_by_hand() {
+        // error^2 = 0.3^2 + 0.4^2 = 0.25 -> exp(-1)
+        close(tracking_lin_vel([1.0, 0.5], [0.7, 0.1], 0.25), (-1.0f32).exp());
+        close(tracking_lin_vel([0.5, 0.0], [0.5, 0.0], 0.25), 1.0);
+        // (1 - 0.5)^2 / 0.25 = 1
+        close(tracking_ang_vel(1.0, 0.5, 0.25), (-1.0f32).exp());
+    }
+
+    #[test]
+    fn penalty_terms_by_hand() {
+        close(lin_vel_z(-0.3), 0.09);
+        close(ang_vel_xy([0.1, -0.2, 5.0]), 0.05);
+        // gravity tilted: only the xy part counts; upright gives 0 although ||g|| = 1.
+        close(orientation([0.0, 0.0, -1.0]), 0.0);
+        close(orientation([0.6, 0.0, -0.8]), 0.36);
+        close(dof_acc(&[1.0, 0.0], &[0.0, 0.02], 0.02), 2500.0 + 1.0);
+        // base 0.40 above mean terrain 0.05 -> h = 0.35, target 0.38 -> 0.0009
+        close(base_height(0.40, 0.05, 0.38), 0.0009);
+        // one foot at -0.25 moving at 2 m/s -> 0.05^2 * 2; a foot at the target costs nothing
+        close(foot_clearance([-0.25, -0.2, -0.1, -0.2], [2.0, 3.0, 0.0, 0.0], -0.2), 0.005);
+        close(action_rate(&[1.0, 2.0], &[0.5, 2.5]), 0.5);
+        // 1 - 2*0.5 + 0 = 0; 3 - 2*1 + 1 = 2 -> 4
+        close(smoothness(&[1.0, 3.0], &[0.5, 1.0], &[0.0, 1.0]), 4.0);
+    }
+}

@@ -1,0 +1,111 @@
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::math::{Pose, Vector};
+use rapier3d::parry::query::Ray;
+
+use super::*;
+
+fn small_grid() -> TerrainConfig {
+    TerrainConfig { num_levels: 3, num_columns: 5, border_m: 2.0, max_initial_level: 2, ..TerrainConfig::default() }
+}
+
+#[test]
+fn height_function_agrees_with_the_collision_heightfield() {
+    // Independent reference: parry's own ray cast against the rotated heightfield.
+    let terrain = Terrain::build(&small_grid()).unwrap();
+    let (shape, translation) = terrain.collider_shape().unwrap();
+    let pose = Pose::from_parts(Vector::new(translation[0], translation[1], translation[2]), generate::heightfield_rotation());
+    let (extent_x, extent_y) = terrain.grid.as_ref().unwrap().extent();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut worst = 0.0f32;
+    for _ in 0..2000 {
+        // Offset 1 mm from vertices (FACTS.md section 5: rays exactly at vertices can miss).
+        let x = rng.random_range(0.0..extent_x) + 0.001;
+        let y = rng.random_range(0.0..extent_y) + 0.001;
+        let ray = Ray::new(Vector::new(x, y, 10.0), Vector::new(0.0, 0.0, -1.0));
+        let Some(time) = shape.cast_ray(&pose, &ray, 100.0, true) else { continue };
+        worst = worst.max(((10.0 - time) - terrain.height_at(x, y)).abs());
+    }
+    assert!(worst < 1e-4, "height function differs from the heightfield by {worst} m");
+}
+
+#[test]
+fn terrain_is_deterministic_from_its_seed() {
+    let first = Terrain::build(&small_grid()).unwrap();
+    let second = Terrain::build(&small_grid()).unwrap();
+    assert_eq!(first.grid.as_ref().unwrap().heights, second.grid.as_ref().unwrap().heights);
+    let other = Terrain::build(&TerrainConfig { seed: 1, ..small_grid() }).unwrap();
+    assert_ne!(first.grid.as_ref().unwrap().heights, other.grid.as_ref().unwrap().heights);
+}
+
+#[test]
+fn columns_follow_the_proportions() {
+    let terrain = Terrain::build(&TerrainConfig { num_levels: 1, num_columns: 20, border_m: 0.0, max_initial_level: 0, ..TerrainConfig::default() }).unwrap();
+    let count = |kind| terrain.column_kinds.iter().filter(|candidate| **candidate == kind).count();
+    // legged_gym proportions [0.1, 0.1, 0.35, 0.25, 0.2] of 20 columns.
+    assert_eq!(count(TileKind::SmoothSlope), 2);
+    assert_eq!(count(TileKind::RoughSlope), 2);
+    assert_eq!(count(TileKind::StairsUp), 7);
+    assert_eq!(count(TileKind::StairsDown), 5);
+    assert_eq!(count(TileKind::DiscreteObstacles), 4);
+}
+
+#[test]
+fn stairs_step_height_grows_with_level() {
+    let config = TerrainConfig { num_levels: 10, num_columns: 20, border_m: 0.0, ..TerrainConfig::default() };
+    let terrain = Terrain::build(&config).unwrap();
+    let column = terrain.column_kinds.iter().position(|kind| *kind == TileKind::StairsDown).unwrap();
+    for level in [0usize, 5, 9] {
+        let origin = terrain.origin(level, column);
+        // Walk out from the platform edge along x: the first drop is one step (0.05 + 0.18 d).
+        let expected = 0.05 + 0.18 * level as f32 / 10.0;
+        let top = terrain.height_at(origin[0], origin[1]);
+        let mut drops = Vec::new();
+        let mut last = top;
+        for index in 0..40 {
+            let height = terrain.height_at(origin[0] + 1e-4 + 0.1 * index as f32, origin[1] + 1e-4);
+            if (last - height) > 0.01 {
+                drops.push(last - height);
+            }
+            last = height;
+        }
+        assert!(!drops.is_empty(), "no steps at level {level}");
+        for drop in drops {
+            assert!((drop - expected).abs() <= 0.0051, "level {level}: step {drop} vs {expected}");
+        }
+    }
+}
+
+#[test]
+fn evaluation_courses_have_the_papers_geometry() {
+    let stairs = Terrain::build(&TerrainConfig { kind: TerrainKind::StairsCourse, ..TerrainConfig::default() }).unwrap();
+    let origin = stairs.origin(0, 0);
+    assert_eq!(stairs.height_at(origin[0], origin[1]), 0.0);
+    // 6 m of 0.3 m treads with 0.1 m rises: 2 m at the top, 0.1 m per tread in between.
+    assert!((stairs.height_at(3.0 + 6.0 + 1.0, 4.0) - 2.0).abs() < 1e-5);
+    assert!((stairs.height_at(3.0 + 0.35, 4.0) - 0.2).abs() < 1e-5);
+    assert!((stairs.height_at(3.0 + 0.65, 4.0) - 0.3).abs() < 1e-5);
+    let slope = Terrain::build(&TerrainConfig { kind: TerrainKind::SlopeCourse, ..TerrainConfig::default() }).unwrap();
+    let rise = slope.height_at(3.0 + 5.0, 4.0) - slope.height_at(3.0 + 1.0, 4.0);
+    let angle = (rise / 4.0).atan().to_degrees();
+    assert!((angle - 20.0).abs() < 0.2, "slope {angle} deg");
+}
+
+#[test]
+fn nearly_flat_stays_within_the_papers_bounds() {
+    let config = TerrainConfig { kind: TerrainKind::NearlyFlat, num_levels: 2, num_columns: 4, border_m: 0.0, max_initial_level: 1, ..TerrainConfig::default() };
+    let terrain = Terrain::build(&config).unwrap();
+    let grid = terrain.grid.as_ref().unwrap();
+    let max_slope = 5f32.to_radians().tan();
+    // Each tile: pyramid of at most 5 deg (4 m half-width) plus at most 2 cm noise.
+    let bound = max_slope * 4.0 + 0.02 + 0.005;
+    assert!(grid.heights.iter().all(|height| height.abs() <= bound));
+    let roughest = grid.heights.windows(2).map(|pair| (pair[1] - pair[0]).abs()).fold(0.0f32, f32::max);
+    assert!(roughest < 0.06, "neighbour difference {roughest}");
+}
+
+#[test]
+fn bad_config_names_the_field() {
+    let error = Terrain::build(&TerrainConfig { max_initial_level: 10, ..TerrainConfig::default() }).unwrap_err();
+    assert!(error.to_string().contains("terrain.max_initial_level"), "{error}");
+}

@@ -1,0 +1,239 @@
+//! N environments stepped in parallel with rayon into flat, contiguous buffers.
+
+use rayon::prelude::*;
+
+use crate::config::EnvConfig;
+use crate::env::{Env, EnvShared, EnvSlices, EpisodeReport};
+use crate::error::{EnvError, Result};
+use crate::layout::{ObservationLayout, Stage, NUM_JOINTS};
+use crate::observations::scan_points;
+use crate::robot::RobotDescription;
+use crate::terrain::Terrain;
+
+/// The outputs of a step, one row per env, contiguous (row-major).
+#[derive(Debug, Clone, Default)]
+pub struct StepBuffers {
+    /// Actor frames (noisy), shape [N, frame_size].
+    pub frames: Vec<f32>,
+    /// Encoder histories, newest first, shape [N, 6 * frame_size].
+    pub histories: Vec<f32>,
+    /// Critic observations, shape [N, critic_size].
+    pub critic: Vec<f32>,
+    /// Critic observations of the states episodes ended in (valid where `dones` is 1), shape [N, critic_size].
+    pub terminal_critic: Vec<f32>,
+    /// Rewards, shape [N].
+    pub rewards: Vec<f32>,
+    /// 1 where an episode ended, shape [N].
+    pub dones: Vec<u8>,
+    /// 1 where it ended by time-out, shape [N].
+    pub time_outs: Vec<u8>,
+}
+
+/// A vector of environments with its own rayon pool.
+pub struct VecEnv {
+    shared: EnvShared,
+    envs: Vec<Env>,
+    pool: rayon::ThreadPool,
+    buffers: StepBuffers,
+    reports: Vec<Vec<EpisodeReport>>,
+}
+
+impl VecEnv {
+    /// Builds `config.num_envs` envs of the A1 stepped on `threads` threads.
+    pub fn new(config: EnvConfig, threads: usize) -> Result<Self> {
+        Self::with_robot(config, RobotDescription::a1(), threads)
+    }
+
+    /// Builds envs of any robot description.
+    pub fn with_robot(config: EnvConfig, robot: RobotDescription, threads: usize) -> Result<Self> {
+        config.validate()?;
+        if robot.num_joints() != NUM_JOINTS {
+            return Err(EnvError::InvalidRobot(format!("expected {NUM_JOINTS} joints, found {}", robot.num_joints())));
+        }
+        if config.stage != Stage::Nominal {
+            return Err(EnvError::StageUnavailable {
+                stage: config.stage.name().into(),
+                reason:
+                    "the residual and MTP observations need the motor thermal model, which this build does not have yet"
+                        .into(),
+            });
+        }
+        let terrain = Terrain::build(&config.terrain)?;
+        let ground_shape = terrain.collider_shape();
+        let layout = ObservationLayout::new(config.stage);
+        let shared = EnvShared {
+            q0: robot.default_joint_positions(),
+            scan_points: scan_points(),
+            layout,
+            config,
+            robot,
+            terrain,
+            ground_shape,
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .build()
+            .map_err(|error| crate::error::invalid("threads", error.to_string()))?;
+        let count = shared.config.num_envs;
+        let envs: Vec<Env> = pool.install(|| (0..count).into_par_iter().map(|id| Env::new(id, &shared)).collect());
+        let layout = &shared.layout;
+        let buffers = StepBuffers {
+            frames: vec![0.0; count * layout.frame_size],
+            histories: vec![0.0; count * layout.history_size],
+            critic: vec![0.0; count * layout.critic_size],
+            terminal_critic: vec![0.0; count * layout.critic_size],
+            rewards: vec![0.0; count],
+            dones: vec![0; count],
+            time_outs: vec![0; count],
+        };
+        let mut vec_env = Self { shared, envs, pool, buffers, reports: vec![Vec::new(); count] };
+        vec_env.observe_all();
+        Ok(vec_env)
+    }
+
+    fn slices<'a>(buffers: &'a mut StepBuffers, layout: &ObservationLayout) -> Vec<EnvSlices<'a>> {
+        let StepBuffers { frames, histories, critic, terminal_critic, rewards, dones, time_outs } = buffers;
+        frames
+            .chunks_exact_mut(layout.frame_size)
+            .zip(histories.chunks_exact_mut(layout.history_size))
+            .zip(critic.chunks_exact_mut(layout.critic_size))
+            .zip(terminal_critic.chunks_exact_mut(layout.critic_size))
+            .zip(rewards.iter_mut())
+            .zip(dones.iter_mut())
+            .zip(time_outs.iter_mut())
+            .map(|((((((frame, history), critic), terminal_critic), reward), done), time_out)| EnvSlices {
+                frame,
+                history,
+                critic,
+                terminal_critic,
+                reward,
+                done,
+                time_out,
+            })
+            .collect()
+    }
+
+    fn observe_all(&mut self) {
+        let shared = &self.shared;
+        let slices = Self::slices(&mut self.buffers, &shared.layout);
+        let envs = &mut self.envs;
+        self.pool.install(|| {
+            envs.par_iter_mut().zip(slices).for_each(|(env, mut out)| env.observe_reset(shared, &mut out));
+        });
+    }
+
+    /// Steps every env with raw nominal actions [N, 12] (and residual actions [N, 12] in stage 2).
+    pub fn step(&mut self, nominal: &[f32], residual: Option<&[f32]>) -> Result<&StepBuffers> {
+        let expected = self.envs.len() * NUM_JOINTS;
+        check_actions("nominal", nominal, expected)?;
+        if let Some(residual) = residual {
+            check_actions("residual", residual, expected)?;
+        }
+        let shared = &self.shared;
+        let slices = Self::slices(&mut self.buffers, &shared.layout);
+        let envs = &mut self.envs;
+        let reports = &mut self.reports;
+        self.pool.install(|| {
+            envs.par_iter_mut().zip(slices).zip(reports.par_iter_mut()).enumerate().for_each(
+                |(index, ((env, out), reports))| {
+                    let actions = &nominal[index * NUM_JOINTS..(index + 1) * NUM_JOINTS];
+                    let residual = residual.map(|values| &values[index * NUM_JOINTS..(index + 1) * NUM_JOINTS]);
+                    env.step(shared, actions, residual, out, reports);
+                },
+            );
+        });
+        Ok(&self.buffers)
+    }
+
+    /// Takes the reports of the episodes that ended since the last call, in env order.
+    pub fn drain_reports(&mut self) -> Vec<EpisodeReport> {
+        self.reports.iter_mut().flat_map(std::mem::take).collect()
+    }
+
+    /// The latest step buffers.
+    pub fn buffers(&self) -> &StepBuffers {
+        &self.buffers
+    }
+
+    /// Number of envs.
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// The observation layout.
+    pub fn layout(&self) -> &ObservationLayout {
+        &self.shared.layout
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.shared.config
+    }
+
+    /// The terrain.
+    pub fn terrain(&self) -> &Terrain {
+        &self.shared.terrain
+    }
+
+    /// Sets every env's command ranges (the learner's command curriculum); applies from the next resample.
+    pub fn set_command_ranges(
+        &mut self,
+        lin_vel_x: [f32; 2],
+        lin_vel_y: [f32; 2],
+        ang_vel_yaw: [f32; 2],
+    ) -> Result<()> {
+        let mut commands = self.shared.config.commands.clone();
+        commands.lin_vel_x = lin_vel_x;
+        commands.lin_vel_y = lin_vel_y;
+        commands.ang_vel_yaw = ang_vel_yaw;
+        let candidate = EnvConfig { commands, ..self.shared.config.clone() };
+        candidate.validate()?;
+        self.shared.config = candidate;
+        Ok(())
+    }
+
+    /// Sets each env's terrain level (the learner's terrain curriculum); applies at each env's next reset.
+    pub fn set_terrain_levels(&mut self, levels: &[usize]) -> Result<()> {
+        if levels.len() != self.envs.len() {
+            return Err(EnvError::BufferSize {
+                name: "terrain_levels",
+                actual: levels.len(),
+                expected: self.envs.len(),
+            });
+        }
+        for (env, level) in self.envs.iter_mut().zip(levels) {
+            env.set_pending_level(*level);
+        }
+        Ok(())
+    }
+
+    /// Current terrain level of each env.
+    pub fn terrain_levels(&self) -> Vec<usize> {
+        self.envs.iter().map(Env::terrain_level).collect()
+    }
+
+    /// Physics blow-ups recovered from so far, over all envs.
+    pub fn blow_ups(&self) -> u64 {
+        self.envs.iter().map(Env::blow_ups).sum()
+    }
+
+    /// The envs (read access for tools and tests).
+    pub fn envs(&self) -> &[Env] {
+        &self.envs
+    }
+
+    /// Mutable envs (evaluation scenarios set commands and states).
+    pub fn envs_mut(&mut self) -> &mut [Env] {
+        &mut self.envs
+    }
+}
+
+fn check_actions(name: &'static str, values: &[f32], expected: usize) -> Result<()> {
+    if values.len() != expected {
+        return Err(EnvError::BufferSize { name, actual: values.len(), expected });
+    }
+    if let Some(index) = values.iter().position(|value| !value.is_finite()) {
+        return Err(EnvError::NonFiniteAction { name, index });
+    }
+    Ok(())
+}

@@ -1,0 +1,1 @@
+//! The slower suites of thermoloco live in this package's `[[test]]` targets (`make test-slow`).
