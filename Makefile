@@ -22,9 +22,17 @@ test-unit:
 test-slow:
 	$(CARGO) test --release -p thermoloco-tests -- --test-threads=1
 
-## The env benchmark (rapier vs MuJoCo when MUJOCO_MODEL points at mujoco_a1.xml).
-bench:
-	$(CARGO) run --release -p thermoloco-envs --bin envs-bench -- --json target/envs-bench.json $(if $(MUJOCO_MODEL),--mujoco-model $(MUJOCO_MODEL),)
+BENCH_VENV ?= target/bench-venv
+
+$(BENCH_VENV)/bin/python:
+	python3 -m venv $(BENCH_VENV)
+	$(BENCH_VENV)/bin/pip install --quiet mujoco==4.0.1
+
+## The env benchmark; with MUJOCO_MODEL=path/to/mujoco_a1.xml it runs MuJoCo side by side
+## (installing the `mujoco` wheel into target/bench-venv first).
+bench: $(if $(MUJOCO_MODEL),$(BENCH_VENV)/bin/python,)
+	$(CARGO) run --release -p thermoloco-envs --bin envs-bench -- --json target/envs-bench.json \
+		$(if $(MUJOCO_MODEL),--mujoco-model $(MUJOCO_MODEL) --python $(BENCH_VENV)/bin/python,)
 
 fmt:
 	$(CARGO) fmt --all

@@ -74,7 +74,13 @@ fn a_drop_from_half_a_metre_settles() {
         let world = env.world_mut();
         let q0 = thermoloco_envs::RobotDescription::a1().default_joint_positions();
         let position = rapier3d_vector(0.0, 0.0, 0.42 + 0.5);
-        world.set_state(position, Default::default(), &q0, rapier3d_vector(0.0, 0.0, 0.0), rapier3d_vector(0.0, 0.0, 0.0));
+        world.set_state(
+            position,
+            Default::default(),
+            &q0,
+            rapier3d_vector(0.0, 0.0, 0.0),
+            rapier3d_vector(0.0, 0.0, 0.0),
+        );
     }
     let zeros = vec![0.0; 12];
     for _ in 0..200 {
@@ -113,7 +119,17 @@ fn random_actions_on_the_rough_grid_never_yield_nan() {
 #[test]
 fn one_and_two_threads_give_bit_identical_observations() {
     let run = |threads: usize| {
-        let config = EnvConfig { num_envs: 8, terrain: TerrainConfig { num_levels: 2, num_columns: 4, border_m: 2.0, max_initial_level: 1, ..TerrainConfig::default() }, ..EnvConfig::default() };
+        let config = EnvConfig {
+            num_envs: 8,
+            terrain: TerrainConfig {
+                num_levels: 2,
+                num_columns: 4,
+                border_m: 2.0,
+                max_initial_level: 1,
+                ..TerrainConfig::default()
+            },
+            ..EnvConfig::default()
+        };
         let mut envs = VecEnv::new(config, threads).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let normal = Normal::new(0.0f32, 0.5).unwrap();

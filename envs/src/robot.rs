@@ -32,6 +32,17 @@ pub enum ColliderShape {
         /// Centre in the link frame, m.
         offset: [f32; 3],
     },
+    /// Capsule along one link axis (a segment of length 2 half_length, dilated by radius).
+    Capsule {
+        /// `x`, `y` or `z`.
+        axis: String,
+        /// Radius, m.
+        radius: f32,
+        /// Half of the segment length (without the caps), m.
+        half_length: f32,
+        /// Centre in the link frame, m.
+        offset: [f32; 3],
+    },
     /// Sphere.
     Sphere {
         /// Radius, m.

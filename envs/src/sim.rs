@@ -62,6 +62,14 @@ fn collider_for(shape: &ColliderShape) -> ColliderBuilder {
             };
             ColliderBuilder::cylinder(*half_length, *radius).position(Pose::from_parts(vec3(*offset), rotation))
         }
+        ColliderShape::Capsule { axis, radius, half_length, offset } => {
+            let builder = match axis.as_str() {
+                "x" => ColliderBuilder::capsule_x(*half_length, *radius),
+                "y" => ColliderBuilder::capsule_y(*half_length, *radius),
+                _ => ColliderBuilder::capsule_z(*half_length, *radius),
+            };
+            builder.translation(vec3(*offset))
+        }
         ColliderShape::Sphere { radius, offset } => ColliderBuilder::ball(*radius).translation(vec3(*offset)),
     };
     builder.density(0.0).collision_groups(groups).friction_combine_rule(CoefficientCombineRule::Multiply)

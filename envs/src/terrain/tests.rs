@@ -14,7 +14,8 @@ fn height_function_agrees_with_the_collision_heightfield() {
     // Independent reference: parry's own ray cast against the rotated heightfield.
     let terrain = Terrain::build(&small_grid()).unwrap();
     let (shape, translation) = terrain.collider_shape().unwrap();
-    let pose = Pose::from_parts(Vector::new(translation[0], translation[1], translation[2]), generate::heightfield_rotation());
+    let pose =
+        Pose::from_parts(Vector::new(translation[0], translation[1], translation[2]), generate::heightfield_rotation());
     let (extent_x, extent_y) = terrain.grid.as_ref().unwrap().extent();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut worst = 0.0f32;
@@ -40,7 +41,14 @@ fn terrain_is_deterministic_from_its_seed() {
 
 #[test]
 fn columns_follow_the_proportions() {
-    let terrain = Terrain::build(&TerrainConfig { num_levels: 1, num_columns: 20, border_m: 0.0, max_initial_level: 0, ..TerrainConfig::default() }).unwrap();
+    let terrain = Terrain::build(&TerrainConfig {
+        num_levels: 1,
+        num_columns: 20,
+        border_m: 0.0,
+        max_initial_level: 0,
+        ..TerrainConfig::default()
+    })
+    .unwrap();
     let count = |kind| terrain.column_kinds.iter().filter(|candidate| **candidate == kind).count();
     // legged_gym proportions [0.1, 0.1, 0.35, 0.25, 0.2] of 20 columns.
     assert_eq!(count(TileKind::SmoothSlope), 2);
@@ -78,7 +86,8 @@ fn stairs_step_height_grows_with_level() {
 
 #[test]
 fn evaluation_courses_have_the_papers_geometry() {
-    let stairs = Terrain::build(&TerrainConfig { kind: TerrainKind::StairsCourse, ..TerrainConfig::default() }).unwrap();
+    let stairs =
+        Terrain::build(&TerrainConfig { kind: TerrainKind::StairsCourse, ..TerrainConfig::default() }).unwrap();
     let origin = stairs.origin(0, 0);
     assert_eq!(stairs.height_at(origin[0], origin[1]), 0.0);
     // 6 m of 0.3 m treads with 0.1 m rises: 2 m at the top, 0.1 m per tread in between.
@@ -93,7 +102,14 @@ fn evaluation_courses_have_the_papers_geometry() {
 
 #[test]
 fn nearly_flat_stays_within_the_papers_bounds() {
-    let config = TerrainConfig { kind: TerrainKind::NearlyFlat, num_levels: 2, num_columns: 4, border_m: 0.0, max_initial_level: 1, ..TerrainConfig::default() };
+    let config = TerrainConfig {
+        kind: TerrainKind::NearlyFlat,
+        num_levels: 2,
+        num_columns: 4,
+        border_m: 0.0,
+        max_initial_level: 1,
+        ..TerrainConfig::default()
+    };
     let terrain = Terrain::build(&config).unwrap();
     let grid = terrain.grid.as_ref().unwrap();
     let max_slope = 5f32.to_radians().tan();
