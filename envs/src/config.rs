@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{invalid, EnvError, Result};
 use crate::layout::Stage;
 use crate::terrain::TerrainConfig;
+use crate::thermal::ThermalConfig;
 
 /// Whole environment configuration.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -34,6 +35,8 @@ pub struct EnvConfig {
     pub rewards: RewardConfig,
     /// Termination rules.
     pub termination: TerminationConfig,
+    /// Motor thermal model settings.
+    pub thermal: ThermalConfig,
 }
 
 impl Default for EnvConfig {
@@ -50,6 +53,7 @@ impl Default for EnvConfig {
             observations: ObservationConfig::default(),
             rewards: RewardConfig::default(),
             termination: TerminationConfig::default(),
+            thermal: ThermalConfig::default(),
         }
     }
 }
@@ -107,6 +111,17 @@ impl EnvConfig {
         positive("rewards.tracking_sigma", self.rewards.tracking_sigma)?;
         positive("termination.max_tilt_rad", self.termination.max_tilt_rad)?;
         positive("observations.temperature_scale", self.observations.temperature_scale)?;
+        range("thermal.initial_motor_c", self.thermal.initial_motor_c)?;
+        range("thermal.ambient_c", self.thermal.ambient_c)?;
+        positive("thermal.sigma", self.thermal.sigma)?;
+        if let crate::thermal::Protection::Derate { factor } = self.thermal.protection {
+            if !(0.0..=1.0).contains(&factor) {
+                return Err(invalid("thermal.protection.factor", "must be in [0, 1]"));
+            }
+        }
+        if let Some(params) = &self.thermal.params {
+            params.validate()?;
+        }
         self.terrain.validate()?;
         Ok(())
     }

@@ -7,12 +7,13 @@ use rapier3d::prelude::SharedShape;
 use serde::Serialize;
 
 use crate::config::EnvConfig;
-use crate::layout::{ObservationLayout, NUM_HEIGHT_POINTS, NUM_JOINTS};
+use crate::layout::{ObservationLayout, Stage, NUM_HEIGHT_POINTS, NUM_JOINTS};
 use crate::observations::{self, FrameInputs};
-use crate::rewards;
+use crate::rewards::{self, StepQuantities};
 use crate::robot::RobotDescription;
 use crate::sim::{BaseState, RobotWorld};
 use crate::terrain::Terrain;
+use crate::thermal::{self, MotorThermalState, OverheatEvent, ThermalModel};
 
 /// Read-only data shared by every env of a vector.
 pub struct EnvShared {
@@ -30,6 +31,8 @@ pub struct EnvShared {
     pub q0: Vec<f32>,
     /// Height-scan points in the yaw-aligned base frame, m, shape [187][2].
     pub scan_points: Vec<[f32; 2]>,
+    /// The discretised motor thermal model.
+    pub thermal_model: ThermalModel,
 }
 
 /// Why an episode ended.
@@ -69,6 +72,10 @@ pub struct EpisodeReport {
     pub terrain_level: usize,
     /// Terrain column the episode ran on.
     pub terrain_column: usize,
+    /// First motor over T_max in the episode, if any.
+    pub first_overheat: Option<OverheatEvent>,
+    /// Highest motor temperature of the episode, C.
+    pub peak_motor_temperature_c: f32,
 }
 
 /// Mutable output slices of one env inside the vector's flat buffers.
@@ -77,6 +84,10 @@ pub struct EnvSlices<'a> {
     pub frame: &'a mut [f32],
     /// Encoder history, newest first, shape [6 * frame_size].
     pub history: &'a mut [f32],
+    /// Residual-policy observation (latent block left at zero for the encoder), shape [73]; empty outside stage 2.
+    pub residual: &'a mut [f32],
+    /// Motor temperatures, C, shape [12].
+    pub temperatures: &'a mut [f32],
     /// Critic observation (noise-free), shape [critic_size].
     pub critic: &'a mut [f32],
     /// Critic observation of the state the episode ended in (valid where done), shape [critic_size].
@@ -118,6 +129,10 @@ pub struct Env {
     last_actions: [f32; NUM_JOINTS],
     last_last_actions: [f32; NUM_JOINTS],
     torques: [f32; NUM_JOINTS],
+    residual_actions: [f32; NUM_JOINTS],
+    last_residual: [f32; NUM_JOINTS],
+    last_last_residual: [f32; NUM_JOINTS],
+    thermal: MotorThermalState,
     sums: EpisodeSums,
     blow_ups: u64,
 }
@@ -171,6 +186,10 @@ impl Env {
             last_actions: [0.0; NUM_JOINTS],
             last_last_actions: [0.0; NUM_JOINTS],
             torques: [0.0; NUM_JOINTS],
+            residual_actions: [0.0; NUM_JOINTS],
+            last_residual: [0.0; NUM_JOINTS],
+            last_last_residual: [0.0; NUM_JOINTS],
+            thermal: MotorThermalState::new(25.0),
             sums: EpisodeSums::default(),
             blow_ups: 0,
         };
@@ -211,6 +230,16 @@ impl Env {
     /// Joint torques of the last physics step, N m, shape [12].
     pub fn torques(&self) -> &[f32; NUM_JOINTS] {
         &self.torques
+    }
+
+    /// The thermal state (temperatures, rates, events).
+    pub fn thermal(&self) -> &MotorThermalState {
+        &self.thermal
+    }
+
+    /// Sets ambient and motor temperatures, C (evaluation scenarios).
+    pub fn set_temperatures(&mut self, shared: &EnvShared, ambient: f64, motors: &[f64; NUM_JOINTS]) {
+        self.thermal.set(&shared.thermal_model, ambient, motors);
     }
 
     /// The robot world (read access for tests and tools).
@@ -281,6 +310,10 @@ impl Env {
         self.last_actions = [0.0; NUM_JOINTS];
         self.last_last_actions = [0.0; NUM_JOINTS];
         self.torques = [0.0; NUM_JOINTS];
+        self.residual_actions = [0.0; NUM_JOINTS];
+        self.last_residual = [0.0; NUM_JOINTS];
+        self.last_last_residual = [0.0; NUM_JOINTS];
+        self.thermal.randomise(&shared.thermal_model, &config.thermal, &mut self.rng);
         self.sums = EpisodeSums::default();
         self.world.joint_state(&mut self.q, &mut self.dq);
         self.dq_last = self.dq;
@@ -307,21 +340,24 @@ impl Env {
     }
 
     /// Runs the PD loop for one policy step with joint targets q0 + scale (a_nom + a_res).
-    fn simulate(&mut self, shared: &EnvShared, residual: Option<&[f32]>) {
+    fn simulate(&mut self, shared: &EnvShared) {
         let config = &shared.config;
         let mut targets = [0.0; NUM_JOINTS];
         for joint in 0..NUM_JOINTS {
-            let residual_action = residual.map_or(0.0, |values| values[joint]);
-            targets[joint] = shared.q0[joint] + config.control.action_scale * (self.actions[joint] + residual_action);
+            let offset = self.actions[joint] + self.residual_actions[joint];
+            targets[joint] = shared.q0[joint] + config.control.action_scale * offset;
         }
+        let max_temperature = shared.thermal_model.params.max_temperature_c;
         self.dq_last = self.dq;
         for _ in 0..config.sim.decimation {
             self.world.joint_state(&mut self.q, &mut self.dq);
             for joint in 0..NUM_JOINTS {
-                self.torques[joint] =
-                    config.control.kp * (targets[joint] - self.q[joint]) - config.control.kd * self.dq[joint];
+                let error = targets[joint] - self.q[joint];
+                self.torques[joint] = config.control.kp * error - config.control.kd * self.dq[joint];
             }
+            self.thermal.protect(config.thermal.protection, max_temperature, &mut self.torques);
             self.world.apply_torques(&mut self.torques, self.external_force);
+            self.thermal.accumulate(&self.torques, &self.dq);
             self.world.step();
         }
         self.world.joint_state(&mut self.q, &mut self.dq);
@@ -336,31 +372,51 @@ impl Env {
         !finite || base.linear_velocity.length() > 50.0 || base.angular_velocity.length() > 200.0
     }
 
-    /// Reward of the step, from Table I (each term x weight x dt), and its tracking parts.
+    /// Reward of the step (times dt) and its two tracking parts: Table I (R_nom) in every stage,
+    /// with the action terms on the residual actions plus R_th and R_reg in stage 2 (eq. 6), and R_th
+    /// in the MTP stage when configured (its fine-tuning phase).
     fn reward(&self, shared: &EnvShared, kinematics: &Kinematics, terminated: bool) -> (f32, f32, f32) {
-        let weights = &shared.config.rewards;
-        let dt = shared.config.policy_dt();
-        let sigma = weights.tracking_sigma;
-        let lin = weights.tracking_lin_vel
-            * rewards::tracking_lin_vel(
-                [self.commands[0], self.commands[1]],
-                [kinematics.lin_vel[0], kinematics.lin_vel[1]],
-                sigma,
-            );
-        let ang = weights.tracking_ang_vel * rewards::tracking_ang_vel(self.commands[2], kinematics.ang_vel[2], sigma);
-        let mean_height = kinematics.heights.iter().sum::<f32>() / NUM_HEIGHT_POINTS as f32;
+        let config = &shared.config;
+        let dt = config.policy_dt();
         let (foot_z, foot_speed) = self.feet_in_base_frame(&kinematics.base);
-        let penalties = weights.lin_vel_z * rewards::lin_vel_z(kinematics.lin_vel[2])
-            + weights.ang_vel_xy * rewards::ang_vel_xy(kinematics.ang_vel)
-            + weights.orientation * rewards::orientation(kinematics.gravity)
-            + weights.dof_acc * rewards::dof_acc(&self.dq, &self.dq_last, dt)
-            + weights.base_height
-                * rewards::base_height(kinematics.base.position.z, mean_height, weights.base_height_target)
-            + weights.foot_clearance * rewards::foot_clearance(foot_z, foot_speed, weights.foot_clearance_target)
-            + weights.action_rate * rewards::action_rate(&self.actions, &self.last_actions)
-            + weights.smoothness * rewards::smoothness(&self.actions, &self.last_actions, &self.last_last_actions)
-            + if terminated { weights.termination } else { 0.0 };
-        ((lin + ang + penalties) * dt, lin * dt, ang * dt)
+        let residual_stage = config.stage == Stage::Residual;
+        let actions = if residual_stage {
+            [&self.residual_actions[..], &self.last_residual[..], &self.last_last_residual[..]]
+        } else {
+            [&self.actions[..], &self.last_actions[..], &self.last_last_actions[..]]
+        };
+        let step = StepQuantities {
+            commands: self.commands,
+            lin_vel: kinematics.lin_vel,
+            ang_vel: kinematics.ang_vel,
+            gravity: kinematics.gravity,
+            dq: &self.dq,
+            dq_last: &self.dq_last,
+            base_z: kinematics.base.position.z,
+            mean_terrain_height: kinematics.heights.iter().sum::<f32>() / NUM_HEIGHT_POINTS as f32,
+            foot_z,
+            foot_speed,
+            actions,
+            terminated,
+        };
+        let (mut total, lin, ang) = rewards::nominal_reward(&config.rewards, &step, dt);
+        let thermal_config = &config.thermal;
+        if residual_stage || (config.stage == Stage::Mtp && thermal_config.reward_in_mtp) {
+            let max_temperature = shared.thermal_model.params.max_temperature_c as f32;
+            let temperatures = self.thermal.motor_temperatures();
+            total += thermal::thermal_reward(
+                thermal_config.weighting,
+                thermal_config.reward_weight,
+                thermal_config.sigma,
+                max_temperature,
+                &self.thermal.rates,
+                &temperatures,
+            );
+        }
+        if residual_stage {
+            total += rewards::residual_regularisation(thermal_config.residual_regularisation, &self.residual_actions);
+        }
+        (total * dt, lin * dt, ang * dt)
     }
 
     fn feet_in_base_frame(&self, base: &BaseState) -> ([f32; 4], [f32; 4]) {
@@ -393,16 +449,45 @@ impl Env {
             last_action: &self.actions,
         };
         let observation = &shared.config.observations;
-        observations::write_frame(&inputs, observation, None, out.frame, Some(&mut self.rng));
+        let temperatures = self.thermal.motor_temperatures();
+        out.temperatures.copy_from_slice(&temperatures);
+        let stage = shared.config.stage;
+        let frame_temperatures = (stage == Stage::Mtp).then_some(&temperatures[..]);
+        observations::write_frame(&inputs, observation, frame_temperatures, out.frame, Some(&mut self.rng));
         observations::push_history(out.history, out.frame, fresh_history);
-        observations::write_critic(
-            &inputs,
+        let proprio_size = shared.layout.critic_size - observations::PRIVILEGED_SIZE;
+        let (proprio, privileged) = out.critic.split_at_mut(proprio_size);
+        if stage == Stage::Residual {
+            let latent = shared.layout.actor_block("latent").expect("the residual layout has a latent block");
+            observations::write_residual(
+                &inputs,
+                observation,
+                &temperatures,
+                &self.residual_actions,
+                latent,
+                out.residual,
+                Some(&mut self.rng),
+            );
+            observations::write_residual(
+                &inputs,
+                observation,
+                &temperatures,
+                &self.residual_actions,
+                latent,
+                proprio,
+                None,
+            );
+        } else {
+            observations::write_frame(&inputs, observation, frame_temperatures, proprio, None);
+        }
+        let force = to_array(self.external_force);
+        observations::write_privileged(
             observation,
             kinematics.lin_vel,
-            to_array(self.external_force),
+            force,
             kinematics.base.position.z,
             &kinematics.heights,
-            out.critic,
+            privileged,
         );
     }
 
@@ -428,11 +513,24 @@ impl Env {
         for (action, value) in self.actions.iter_mut().zip(nominal) {
             *action = value.clamp(-clip, clip);
         }
-        self.simulate(shared, residual);
+        self.last_last_residual = self.last_residual;
+        self.last_residual = self.residual_actions;
+        match residual {
+            Some(values) => {
+                for (action, value) in self.residual_actions.iter_mut().zip(values) {
+                    *action = value.clamp(-clip, clip);
+                }
+            }
+            None => self.residual_actions = [0.0; NUM_JOINTS],
+        }
+        self.simulate(shared);
         self.episode_step += 1;
         self.steps_since_push += 1;
 
         let kinematics = self.kinematics(shared);
+        let planar_speed = kinematics.base.linear_velocity.x.hypot(kinematics.base.linear_velocity.y);
+        let episode_time = self.episode_step as f32 * config.policy_dt();
+        self.thermal.advance(&shared.thermal_model, planar_speed, episode_time);
         let blow_up = self.blown_up(&kinematics);
         let tilt = (-kinematics.gravity[2]).clamp(-1.0, 1.0).acos();
         let reason = if blow_up {
@@ -479,6 +577,8 @@ impl Env {
             reason,
             terrain_level: self.level,
             terrain_column: self.column,
+            first_overheat: self.thermal.first_overheat,
+            peak_motor_temperature_c: self.thermal.peak_c,
         });
         if blow_up {
             self.blow_ups += 1;

@@ -7,6 +7,7 @@ pub mod layout;
 pub mod robot;
 pub mod sim;
 pub mod terrain;
+pub mod thermal;
 
 pub use config::EnvConfig;
 pub use error::{EnvError, Result};

@@ -100,12 +100,13 @@ pub fn push_history(history: &mut [f32], frame: &[f32], fresh: bool) {
     history[..size].copy_from_slice(frame);
 }
 
-/// Writes the critic input: noise-free frame, base lin vel x 2, force x force_scale, heights.
+/// Size of the privileged tail of every critic input: lin vel 3 + force 3 + heights 187.
+pub const PRIVILEGED_SIZE: usize = 3 + 3 + crate::layout::NUM_HEIGHT_POINTS;
+
+/// Writes the critic's privileged tail: base lin vel x 2, force x force_scale, heights.
 ///
 /// Heights are clip(base_z - 0.5 - h, -1, 1) x height_scale (legged_gym).
-#[allow(clippy::too_many_arguments)]
-pub fn write_critic(
-    inputs: &FrameInputs,
+pub fn write_privileged(
     config: &ObservationConfig,
     lin_vel: [f32; 3],
     external_force: [f32; 3],
@@ -113,18 +114,39 @@ pub fn write_critic(
     heights: &[f32],
     out: &mut [f32],
 ) {
-    let frame_size = out.len() - 6 - heights.len();
-    write_frame(inputs, config, None, &mut out[..frame_size], None);
-    let mut cursor = frame_size;
+    debug_assert_eq!(out.len(), PRIVILEGED_SIZE);
     for axis in 0..3 {
-        out[cursor] = lin_vel[axis] * config.lin_vel_scale;
-        out[cursor + 3] = external_force[axis] * config.force_scale;
-        cursor += 1;
+        out[axis] = lin_vel[axis] * config.lin_vel_scale;
+        out[3 + axis] = external_force[axis] * config.force_scale;
     }
-    cursor += 3;
-    for (slot, height) in out[cursor..].iter_mut().zip(heights) {
+    for (slot, height) in out[6..].iter_mut().zip(heights) {
         *slot = (base_z - 0.5 - height).clamp(-1.0, 1.0) * config.height_scale;
     }
+}
+
+/// Writes the residual observation of eq. 5: cmd, ang vel, gravity, q - q0, dq, temperatures,
+/// latent (left at zero at `latent`: the frozen encoder fills it), last residual action.
+#[allow(clippy::too_many_arguments)]
+pub fn write_residual(
+    inputs: &FrameInputs,
+    config: &ObservationConfig,
+    temperatures: &[f32],
+    last_residual: &[f32],
+    latent: (usize, usize),
+    out: &mut [f32],
+    rng: Option<&mut ChaCha8Rng>,
+) {
+    // The first 33 values are the frame's without its last action.
+    let mut frame = [0.0f32; 45];
+    write_frame(inputs, config, None, &mut frame, rng);
+    out[..33].copy_from_slice(&frame[..33]);
+    for (slot, value) in out[33..45].iter_mut().zip(temperatures) {
+        *slot = ((value - config.temperature_offset) / config.temperature_scale).clamp(-config.clip, config.clip);
+    }
+    let (offset, size) = latent;
+    out[offset..offset + size].fill(0.0);
+    out[offset + size..].copy_from_slice(last_residual);
+    debug_assert_eq!(out.len(), offset + size + last_residual.len());
 }
 
 /// The 187 scan points, x = -0.8..0.8 (17) by y = -0.5..0.5 (11), m; x outer, as legged_gym's meshgrid.

@@ -95,3 +95,55 @@ mod tests {
         close(smoothness(&[1.0, 3.0], &[0.5, 1.0], &[0.0, 1.0]), 4.0);
     }
 }
+
+/// Everything Table I needs about one step, base-frame quantities in SI units.
+pub struct StepQuantities<'a> {
+    /// Velocity command (vx, vy, yaw rate).
+    pub commands: [f32; 3],
+    /// Base linear velocity, m/s.
+    pub lin_vel: [f32; 3],
+    /// Base angular velocity, rad/s.
+    pub ang_vel: [f32; 3],
+    /// Projected gravity.
+    pub gravity: [f32; 3],
+    /// Joint velocities now and one policy step ago, rad/s.
+    pub dq: &'a [f32],
+    /// Joint velocities one policy step ago, rad/s.
+    pub dq_last: &'a [f32],
+    /// Base z minus the mean terrain height of the scan is computed from these, m.
+    pub base_z: f32,
+    /// Mean terrain height under the base scan, m.
+    pub mean_terrain_height: f32,
+    /// Foot z in the base frame, m.
+    pub foot_z: [f32; 4],
+    /// Foot horizontal speed in the base frame, m/s.
+    pub foot_speed: [f32; 4],
+    /// Actions the action terms apply to (nominal in stage 1, residual in stage 2): now, t-1, t-2.
+    pub actions: [&'a [f32]; 3],
+    /// Whether the step ended in a termination (not a time-out).
+    pub terminated: bool,
+}
+
+/// The weighted sum of Table I (R_nom) without the dt factor, and its two tracking terms.
+pub fn nominal_reward(weights: &crate::config::RewardConfig, step: &StepQuantities, dt: f32) -> (f32, f32, f32) {
+    let sigma = weights.tracking_sigma;
+    let lin = weights.tracking_lin_vel
+        * tracking_lin_vel([step.commands[0], step.commands[1]], [step.lin_vel[0], step.lin_vel[1]], sigma);
+    let ang = weights.tracking_ang_vel * tracking_ang_vel(step.commands[2], step.ang_vel[2], sigma);
+    let [action, last, before] = step.actions;
+    let penalties = weights.lin_vel_z * lin_vel_z(step.lin_vel[2])
+        + weights.ang_vel_xy * ang_vel_xy(step.ang_vel)
+        + weights.orientation * orientation(step.gravity)
+        + weights.dof_acc * dof_acc(step.dq, step.dq_last, dt)
+        + weights.base_height * base_height(step.base_z, step.mean_terrain_height, weights.base_height_target)
+        + weights.foot_clearance * foot_clearance(step.foot_z, step.foot_speed, weights.foot_clearance_target)
+        + weights.action_rate * action_rate(action, last)
+        + weights.smoothness * smoothness(action, last, before)
+        + if step.terminated { weights.termination } else { 0.0 };
+    (lin + ang + penalties, lin, ang)
+}
+
+/// R_reg of eq. 8 without the dt factor: w_reg ||a_res||^2.
+pub fn residual_regularisation(weight: f32, residual: &[f32]) -> f32 {
+    weight * residual.iter().map(|value| value * value).sum::<f32>()
+}

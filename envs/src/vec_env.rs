@@ -9,6 +9,7 @@ use crate::layout::{ObservationLayout, Stage, NUM_JOINTS};
 use crate::observations::scan_points;
 use crate::robot::RobotDescription;
 use crate::terrain::Terrain;
+use crate::thermal::{ThermalModel, ThermalParams};
 
 /// The outputs of a step, one row per env, contiguous (row-major).
 #[derive(Debug, Clone, Default)]
@@ -17,6 +18,10 @@ pub struct StepBuffers {
     pub frames: Vec<f32>,
     /// Encoder histories, newest first, shape [N, 6 * frame_size].
     pub histories: Vec<f32>,
+    /// Residual-policy observations with the latent block at zero, shape [N, 73]; empty outside stage 2.
+    pub residual: Vec<f32>,
+    /// Motor temperatures, C, shape [N, 12].
+    pub temperatures: Vec<f32>,
     /// Critic observations, shape [N, critic_size].
     pub critic: Vec<f32>,
     /// Critic observations of the states episodes ended in (valid where `dones` is 1), shape [N, critic_size].
@@ -61,7 +66,9 @@ impl VecEnv {
         let terrain = Terrain::build(&config.terrain)?;
         let ground_shape = terrain.collider_shape();
         let layout = ObservationLayout::new(config.stage);
+        let thermal_params = config.thermal.params.clone().unwrap_or_else(ThermalParams::a1);
         let shared = EnvShared {
+            thermal_model: ThermalModel::new(thermal_params),
             q0: robot.default_joint_positions(),
             scan_points: scan_points(),
             layout,
@@ -80,6 +87,8 @@ impl VecEnv {
         let buffers = StepBuffers {
             frames: vec![0.0; count * layout.frame_size],
             histories: vec![0.0; count * layout.history_size],
+            residual: vec![0.0; if layout.stage == Stage::Residual { count * layout.actor_size } else { 0 }],
+            temperatures: vec![0.0; count * NUM_JOINTS],
             critic: vec![0.0; count * layout.critic_size],
             terminal_critic: vec![0.0; count * layout.critic_size],
             rewards: vec![0.0; count],
@@ -92,24 +101,50 @@ impl VecEnv {
     }
 
     fn slices<'a>(buffers: &'a mut StepBuffers, layout: &ObservationLayout) -> Vec<EnvSlices<'a>> {
-        let StepBuffers { frames, histories, critic, terminal_critic, rewards, dones, time_outs } = buffers;
+        let StepBuffers {
+            frames,
+            histories,
+            residual,
+            temperatures,
+            critic,
+            terminal_critic,
+            rewards,
+            dones,
+            time_outs,
+        } = buffers;
+        let residual_size = if layout.stage == Stage::Residual { layout.actor_size } else { 0 };
+        let count = rewards.len();
+        let mut residual_rows: Vec<&'a mut [f32]> = if residual_size == 0 {
+            (0..count).map(|_| <&mut [f32]>::default()).collect()
+        } else {
+            residual.chunks_exact_mut(residual_size).collect()
+        };
         frames
             .chunks_exact_mut(layout.frame_size)
             .zip(histories.chunks_exact_mut(layout.history_size))
+            .zip(residual_rows.drain(..))
+            .zip(temperatures.chunks_exact_mut(NUM_JOINTS))
             .zip(critic.chunks_exact_mut(layout.critic_size))
             .zip(terminal_critic.chunks_exact_mut(layout.critic_size))
             .zip(rewards.iter_mut())
             .zip(dones.iter_mut())
             .zip(time_outs.iter_mut())
-            .map(|((((((frame, history), critic), terminal_critic), reward), done), time_out)| EnvSlices {
-                frame,
-                history,
-                critic,
-                terminal_critic,
-                reward,
-                done,
-                time_out,
-            })
+            .map(
+                |(
+                    (((((((frame, history), residual), temperatures), critic), terminal_critic), reward), done),
+                    time_out,
+                )| EnvSlices {
+                    frame,
+                    history,
+                    residual,
+                    temperatures,
+                    critic,
+                    terminal_critic,
+                    reward,
+                    done,
+                    time_out,
+                },
+            )
             .collect()
     }
 

@@ -1,0 +1,299 @@
+//! Per-env thermal state in the loop: torque accumulation over the 20 ms interval, the model step,
+//! over-temperature events, protection, and the residual stage's thermal reward.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::{NodeVector, ThermalModel, AMBIENT, COMPUTER, NUM_MOTORS};
+
+/// Which reading of eq. 7's temperature weight to use.
+///
+/// As printed, exp(-min(sigma (T_max - T), 0)) is 1 for every T below T_max, which contradicts the
+/// paper's text ("almost zero at low temperatures"); the two other readings match the text.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ThermalWeighting {
+    /// exp(-min(sigma (T_max - T), 0)), as printed: 1 below T_max, growing above it.
+    Printed,
+    /// exp(-max(sigma (T_max - T), 0)): 3e-5 at 30 C, 0.03 at 50 C, 1 from T_max on.
+    Clipped,
+    /// exp(sigma (T - T_max)): as `Clipped` below T_max, and keeps growing above it.
+    Unclipped,
+}
+
+/// The weight of motor temperature `temperature` (C) in R_th.
+pub fn thermal_weight(weighting: ThermalWeighting, sigma: f32, max_temperature: f32, temperature: f32) -> f32 {
+    let margin = sigma * (max_temperature - temperature);
+    match weighting {
+        ThermalWeighting::Printed => (-margin.min(0.0)).exp(),
+        ThermalWeighting::Clipped => (-margin.max(0.0)).exp(),
+        ThermalWeighting::Unclipped => (-margin).exp(),
+    }
+}
+
+/// R_th of eq. 7 without the dt factor: w_th sum_i dT_i/dt weight(T_i).
+pub fn thermal_reward(
+    weighting: ThermalWeighting,
+    weight: f32,
+    sigma: f32,
+    max_temperature: f32,
+    rates: &[f32; NUM_MOTORS],
+    temperatures: &[f32; NUM_MOTORS],
+) -> f32 {
+    let sum: f32 = rates
+        .iter()
+        .zip(temperatures)
+        .map(|(rate, temperature)| rate * thermal_weight(weighting, sigma, max_temperature, *temperature))
+        .sum();
+    weight * sum
+}
+
+/// What the motor driver does above T_max (the real robot's protection), for evaluations.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", tag = "mode")]
+pub enum Protection {
+    /// No protection (training default).
+    Off,
+    /// The hot motor's torque is cut to zero.
+    Cut,
+    /// The hot motor's torque is scaled by `factor`.
+    Derate {
+        /// Torque multiplier in [0, 1].
+        factor: f32,
+    },
+}
+
+/// Thermal settings of an env.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct ThermalConfig {
+    /// Initial motor temperatures, each motor drawn on its own, U[low, high], C (paper: [T_max - 25, T_max + 10]).
+    pub initial_motor_c: [f32; 2],
+    /// Ambient temperature U[low, high], C (paper: [0, 35]).
+    pub ambient_c: [f32; 2],
+    /// Protection above T_max.
+    pub protection: Protection,
+    /// Reading of eq. 7.
+    pub weighting: ThermalWeighting,
+    /// w_th (-1000, paper).
+    pub reward_weight: f32,
+    /// sigma_th (0.35, paper).
+    pub sigma: f32,
+    /// w_reg of R_reg (-0.1, paper).
+    pub residual_regularisation: f32,
+    /// Add R_th to the MTP stage's reward (its fine-tuning phase on nearly flat ground).
+    pub reward_in_mtp: bool,
+    /// Model parameters; `None` uses the embedded A1 file (`envs/thermal/a1_thermal.toml`).
+    pub params: Option<super::ThermalParams>,
+}
+
+impl Default for ThermalConfig {
+    fn default() -> Self {
+        Self {
+            initial_motor_c: [35.0, 70.0],
+            ambient_c: [0.0, 35.0],
+            protection: Protection::Off,
+            weighting: ThermalWeighting::Clipped,
+            reward_weight: -1000.0,
+            sigma: 0.35,
+            residual_regularisation: -0.1,
+            reward_in_mtp: false,
+            params: None,
+        }
+    }
+}
+
+/// The first over-temperature event of an episode.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct OverheatEvent {
+    /// Seconds since the episode start.
+    pub time_s: f32,
+    /// Motor index (see `MOTOR_NAMES`).
+    pub motor: usize,
+}
+
+/// One env's thermal state.
+#[derive(Debug, Clone)]
+pub struct MotorThermalState {
+    /// Node temperatures, C, shape [14].
+    pub temperatures: NodeVector,
+    torque_squares: [f32; NUM_MOTORS],
+    speed_sums: [f32; NUM_MOTORS],
+    samples: u32,
+    /// dT/dt of each motor over the last interval, C/s, shape [12].
+    pub rates: [f32; NUM_MOTORS],
+    /// First over-temperature event of the episode, if any.
+    pub first_overheat: Option<OverheatEvent>,
+    /// Highest motor temperature of the episode, C.
+    pub peak_c: f32,
+}
+
+impl MotorThermalState {
+    /// A state with every node at `ambient` (C).
+    pub fn new(ambient: f64) -> Self {
+        Self {
+            temperatures: NodeVector::from_element(ambient),
+            torque_squares: [0.0; NUM_MOTORS],
+            speed_sums: [0.0; NUM_MOTORS],
+            samples: 0,
+            rates: [0.0; NUM_MOTORS],
+            first_overheat: None,
+            peak_c: ambient as f32,
+        }
+    }
+
+    /// Draws ambient and motor temperatures; the computer starts at ambient plus its steady offset.
+    pub fn randomise(&mut self, model: &ThermalModel, config: &ThermalConfig, rng: &mut ChaCha8Rng) {
+        let ambient = f64::from(draw(rng, config.ambient_c));
+        let mut motors = [0.0f64; NUM_MOTORS];
+        for value in &mut motors {
+            *value = f64::from(draw(rng, config.initial_motor_c));
+        }
+        self.set(model, ambient, &motors);
+    }
+
+    /// Sets ambient and motor temperatures (C) explicitly (evaluation scenarios).
+    pub fn set(&mut self, model: &ThermalModel, ambient: f64, motors: &[f64; NUM_MOTORS]) {
+        *self = Self::new(ambient);
+        for (index, value) in motors.iter().enumerate() {
+            self.temperatures[index] = *value;
+        }
+        self.temperatures[COMPUTER] = ambient + model.computer_steady_offset();
+        self.temperatures[AMBIENT] = ambient;
+        self.peak_c = motors.iter().copied().fold(f64::MIN, f64::max) as f32;
+    }
+
+    /// Records one physics substep's joint torques (N m) and speeds (rad/s).
+    pub fn accumulate(&mut self, torques: &[f32], joint_speeds: &[f32]) {
+        for index in 0..NUM_MOTORS {
+            self.torque_squares[index] += torques[index] * torques[index];
+            self.speed_sums[index] += joint_speeds[index].abs();
+        }
+        self.samples += 1;
+    }
+
+    /// Closes the interval: RMS torque and mean speed in, model step at body speed `speed` (m/s).
+    pub fn advance(&mut self, model: &ThermalModel, speed: f32, episode_time_s: f32) {
+        let samples = self.samples.max(1) as f32;
+        let mut rms = [0.0f32; NUM_MOTORS];
+        let mut mean_speed = [0.0f32; NUM_MOTORS];
+        for index in 0..NUM_MOTORS {
+            rms[index] = (self.torque_squares[index] / samples).sqrt();
+            mean_speed[index] = self.speed_sums[index] / samples;
+        }
+        let heat = model.heat_inputs(&rms, &mean_speed, &self.temperatures);
+        let before = self.temperatures;
+        model.step(&mut self.temperatures, &heat, f64::from(speed));
+        let interval = model.params.interval_s;
+        for index in 0..NUM_MOTORS {
+            self.rates[index] = ((self.temperatures[index] - before[index]) / interval) as f32;
+            let temperature = self.temperatures[index] as f32;
+            self.peak_c = self.peak_c.max(temperature);
+            if self.first_overheat.is_none() && temperature > model.params.max_temperature_c as f32 {
+                self.first_overheat = Some(OverheatEvent { time_s: episode_time_s, motor: index });
+            }
+        }
+        self.torque_squares = [0.0; NUM_MOTORS];
+        self.speed_sums = [0.0; NUM_MOTORS];
+        self.samples = 0;
+    }
+
+    /// Motor temperatures, C, shape [12].
+    pub fn motor_temperatures(&self) -> [f32; NUM_MOTORS] {
+        let mut values = [0.0; NUM_MOTORS];
+        for (index, value) in values.iter_mut().enumerate() {
+            *value = self.temperatures[index] as f32;
+        }
+        values
+    }
+
+    /// Applies the protection mode to the commanded torques (N m) of motors above T_max.
+    pub fn protect(&self, protection: Protection, max_temperature: f64, torques: &mut [f32]) {
+        let factor = match protection {
+            Protection::Off => return,
+            Protection::Cut => 0.0,
+            Protection::Derate { factor } => factor,
+        };
+        for (index, torque) in torques.iter_mut().enumerate().take(NUM_MOTORS) {
+            if self.temperatures[index] > max_temperature {
+                *torque *= factor;
+            }
+        }
+    }
+}
+
+fn draw(rng: &mut ChaCha8Rng, range: [f32; 2]) -> f32 {
+    if range[1] <= range[0] {
+        return range[0];
+    }
+    rng.random_range(range[0]..=range[1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_three_readings_of_eq_7_by_hand() {
+        let weight = |reading, t| thermal_weight(reading, 0.35, 60.0, t);
+        // As printed: 1 below T_max; exp(0.35 * 5) above.
+        assert_eq!(weight(ThermalWeighting::Printed, 30.0), 1.0);
+        assert!((weight(ThermalWeighting::Printed, 65.0) - 1.75f32.exp()).abs() < 1e-5);
+        // Clipped: exp(-0.35 * 30) = 2.75e-5 at 30 C, exp(-3.5) = 0.0302 at 50 C, 1 above.
+        assert!((weight(ThermalWeighting::Clipped, 30.0) - (-10.5f32).exp()).abs() < 1e-9);
+        assert!((weight(ThermalWeighting::Clipped, 50.0) - 0.030197).abs() < 1e-5);
+        assert_eq!(weight(ThermalWeighting::Clipped, 70.0), 1.0);
+        // Unclipped: same below, exp(3.5) = 33.1 at 70 C.
+        assert!((weight(ThermalWeighting::Unclipped, 50.0) - 0.030197).abs() < 1e-5);
+        assert!((weight(ThermalWeighting::Unclipped, 70.0) - 33.115).abs() < 1e-2);
+    }
+
+    #[test]
+    fn thermal_reward_penalises_heating_of_hot_motors() {
+        let mut rates = [0.0f32; NUM_MOTORS];
+        let mut temperatures = [30.0f32; NUM_MOTORS];
+        rates[2] = 0.1;
+        temperatures[2] = 60.0;
+        // -1000 * 0.1 C/s * 1
+        let reward = thermal_reward(ThermalWeighting::Clipped, -1000.0, 0.35, 60.0, &rates, &temperatures);
+        assert!((reward + 100.0).abs() < 1e-3, "{reward}");
+        // a cooling hot motor is rewarded
+        rates[2] = -0.1;
+        assert!(thermal_reward(ThermalWeighting::Clipped, -1000.0, 0.35, 60.0, &rates, &temperatures) > 99.9);
+    }
+
+    #[test]
+    fn protection_cuts_only_hot_motors() {
+        let model = ThermalModel::a1();
+        let mut state = MotorThermalState::new(25.0);
+        let mut motors = [40.0; NUM_MOTORS];
+        motors[5] = 61.0;
+        state.set(&model, 25.0, &motors);
+        let mut torques = [10.0f32; NUM_MOTORS];
+        state.protect(Protection::Cut, 60.0, &mut torques);
+        assert_eq!(torques[5], 0.0);
+        assert_eq!(torques[4], 10.0);
+        let mut torques = [10.0f32; NUM_MOTORS];
+        state.protect(Protection::Derate { factor: 0.5 }, 60.0, &mut torques);
+        assert_eq!(torques[5], 5.0);
+    }
+
+    #[test]
+    fn an_overheat_is_recorded_with_time_and_motor() {
+        let model = ThermalModel::a1();
+        let mut state = MotorThermalState::new(25.0);
+        let mut motors = [30.0; NUM_MOTORS];
+        motors[8] = 59.99;
+        state.set(&model, 25.0, &motors);
+        let mut torques = [0.0f32; NUM_MOTORS];
+        torques[8] = 30.0;
+        for step in 0..50 {
+            state.accumulate(&torques, &[0.0; NUM_MOTORS]);
+            state.advance(&model, 0.0, step as f32 * 0.02);
+        }
+        let event = state.first_overheat.expect("the heated knee crosses 60 C");
+        assert_eq!(event.motor, 8);
+        assert!(state.peak_c > 60.0);
+    }
+}
