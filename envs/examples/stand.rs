@@ -1,8 +1,8 @@
-//! Demo: 64 robots standing on the rough grid, then 64 robots trotting (scripted) on flat ground,
+//! Demo: 64 robots standing on the rough grid, then 64 robots trotting (scripted, 0.6 m/s) on flat ground,
 //! printing per-episode stats. `cargo run --release -p thermoloco-envs --example stand`.
 
 use thermoloco_envs::config::RandomizationConfig;
-use thermoloco_envs::gait::TrotGait;
+use thermoloco_envs::gait::TrotController;
 use thermoloco_envs::terrain::TerrainConfig;
 use thermoloco_envs::{EnvConfig, VecEnv};
 
@@ -42,9 +42,19 @@ fn main() -> anyhow::Result<()> {
     let scale = config.control.action_scale;
     let dt = config.policy_dt();
     let mut envs = VecEnv::new(config, threads)?;
-    let gait = TrotGait::default();
+    let mut controllers = vec![TrotController::new(0.6); envs.num_envs()];
     for step in 0..400 {
-        let actions: Vec<f32> = (0..envs.num_envs()).flat_map(|_| gait.actions(step as f32 * dt, scale)).collect();
+        let mut actions = Vec::with_capacity(envs.num_envs() * 12);
+        for (env, controller) in envs.envs().iter().zip(controllers.iter_mut()) {
+            let base = env.world().base_state();
+            let rotation = base.rotation;
+            let yaw = (2.0 * (rotation.w * rotation.z + rotation.x * rotation.y))
+                .atan2(1.0 - 2.0 * (rotation.y * rotation.y + rotation.z * rotation.z));
+            let velocity = base.linear_velocity;
+            let forward = velocity.x * yaw.cos() + velocity.y * yaw.sin();
+            let lateral = -velocity.x * yaw.sin() + velocity.y * yaw.cos();
+            actions.extend(controller.actions(step as f32 * dt, scale, yaw, base.angular_velocity.z, forward, lateral));
+        }
         envs.step(&actions, None)?;
         for report in envs.drain_reports().iter().filter(|report| report.env_id < 4) {
             println!(

@@ -20,4 +20,5 @@ pub mod vec_env;
 
 pub use env::{EndReason, EpisodeReport};
 pub use vec_env::{StepBuffers, VecEnv};
+pub mod calibration;
 pub mod gait;

@@ -55,14 +55,6 @@ impl VecEnv {
         if robot.num_joints() != NUM_JOINTS {
             return Err(EnvError::InvalidRobot(format!("expected {NUM_JOINTS} joints, found {}", robot.num_joints())));
         }
-        if config.stage != Stage::Nominal {
-            return Err(EnvError::StageUnavailable {
-                stage: config.stage.name().into(),
-                reason:
-                    "the residual and MTP observations need the motor thermal model, which this build does not have yet"
-                        .into(),
-            });
-        }
         let terrain = Terrain::build(&config.terrain)?;
         let ground_shape = terrain.collider_shape();
         let layout = ObservationLayout::new(config.stage);
@@ -245,6 +237,12 @@ impl VecEnv {
     /// Current terrain level of each env.
     pub fn terrain_levels(&self) -> Vec<usize> {
         self.envs.iter().map(Env::terrain_level).collect()
+    }
+
+    /// Sets env `index`'s ambient and motor temperatures, C (evaluation scenarios).
+    pub fn set_temperatures(&mut self, index: usize, ambient: f64, motors: &[f64; NUM_JOINTS]) {
+        let shared = &self.shared;
+        self.envs[index].set_temperatures(shared, ambient, motors);
     }
 
     /// Physics blow-ups recovered from so far, over all envs.

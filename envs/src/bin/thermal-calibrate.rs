@@ -1,0 +1,52 @@
+//! Runs the thermal calibration scenario and prints/writes its report.
+//!
+//! `cargo run --release -p thermoloco-envs --bin thermal-calibrate -- --json FILE [--params FILE.toml]`
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Parser;
+use thermoloco_envs::calibration::{self, CalibrationScenario};
+use thermoloco_envs::thermal::ThermalParams;
+
+/// Command-line arguments.
+#[derive(Parser, Debug)]
+#[command(about = "thermal calibration: seconds to 60 C, hottest motor, cooling time constants")]
+struct Args {
+    /// Where to write the JSON report.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Thermal parameter file (default: the embedded A1 parameters).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Payload, kg.
+    #[arg(long, default_value_t = 3.0)]
+    payload_kg: f32,
+    /// Longest walk, s.
+    #[arg(long, default_value_t = 600.0)]
+    max_duration_s: f32,
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let params = match &args.params {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+            Some(ThermalParams::from_toml_str(&text).with_context(|| format!("in {}", path.display()))?)
+        }
+        None => None,
+    };
+    let scenario = CalibrationScenario {
+        payload_kg: args.payload_kg,
+        max_duration_s: args.max_duration_s,
+        params,
+        ..Default::default()
+    };
+    let report = calibration::run(&scenario)?;
+    let text = serde_json::to_string_pretty(&report)?;
+    println!("{text}");
+    if let Some(path) = &args.json {
+        std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}

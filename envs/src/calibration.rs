@@ -1,0 +1,144 @@
+//! The thermal calibration scenario and its report (`thermal-calibrate`).
+//!
+//! Scenario (paper's hardware run; ambient and start temperature are our assumptions, the paper gives
+//! neither): flat ground, 3 kg payload, 1 m/s forward under the scripted trot, ambient 25 C, every motor
+//! at 30 C. Targets: the hottest motor is a knee (calf) motor and crosses 60 C at 5 min +- 1 min; at rest
+//! with zero torque motors cool toward ambient with time constants between 10 and 30 min.
+
+use serde::Serialize;
+
+use crate::config::{RandomizationConfig, SimConfig};
+use crate::error::Result;
+use crate::gait::TrotController;
+use crate::layout::NUM_JOINTS;
+use crate::terrain::TerrainConfig;
+use crate::thermal::{NodeVector, ThermalModel, ThermalParams, MOTOR_NAMES, NUM_MOTORS};
+use crate::{EnvConfig, VecEnv};
+
+/// Settings of the calibration scenario.
+#[derive(Debug, Clone, Serialize)]
+pub struct CalibrationScenario {
+    /// Payload on the base, kg (3, paper).
+    pub payload_kg: f32,
+    /// Forward speed, m/s (1, paper).
+    pub speed_m_s: f32,
+    /// Ambient temperature, C (25, ours).
+    pub ambient_c: f64,
+    /// Initial motor temperature, C (30, ours).
+    pub initial_c: f64,
+    /// Longest simulated time, s.
+    pub max_duration_s: f32,
+    /// Thermal parameters (`None`: the embedded A1 file).
+    pub params: Option<ThermalParams>,
+}
+
+impl Default for CalibrationScenario {
+    fn default() -> Self {
+        Self { payload_kg: 3.0, speed_m_s: 1.0, ambient_c: 25.0, initial_c: 30.0, max_duration_s: 600.0, params: None }
+    }
+}
+
+/// What `thermal-calibrate` prints and writes.
+#[derive(Debug, Clone, Serialize)]
+pub struct CalibrationReport {
+    /// Seconds until the first motor exceeds 60 C (`None` if none did within the duration).
+    pub seconds_to_60c: Option<f32>,
+    /// The first motor over 60 C (or the hottest at the end), e.g. `FL_calf`.
+    pub hottest_motor: String,
+    /// Motor temperatures at the end of the walk, C, shape [12].
+    pub final_temperatures_c: Vec<f32>,
+    /// Mean planar body speed over the walk, m/s.
+    pub mean_speed_m_s: f32,
+    /// Simulated walking time, s.
+    pub walked_s: f32,
+    /// Rest cooling time constants of each motor from 60 C, s, shape [12].
+    pub cooling_time_constants_s: Vec<f64>,
+    /// The scenario that produced it.
+    pub scenario: CalibrationScenario,
+}
+
+fn yaw_of(rotation: crate::sim::Rotation) -> f32 {
+    let (x, y, z, w) = (rotation.x, rotation.y, rotation.z, rotation.w);
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+/// Runs the walk and the cooling analysis.
+pub fn run(scenario: &CalibrationScenario) -> Result<CalibrationReport> {
+    let config = EnvConfig {
+        num_envs: 1,
+        terrain: TerrainConfig::flat(),
+        randomization: RandomizationConfig { added_mass_kg: [scenario.payload_kg; 2], ..RandomizationConfig::none() },
+        sim: SimConfig { episode_length_s: scenario.max_duration_s + 10.0, ..SimConfig::default() },
+        thermal: crate::thermal::ThermalConfig { params: scenario.params.clone(), ..Default::default() },
+        ..EnvConfig::default()
+    };
+    let dt = config.policy_dt();
+    let scale = config.control.action_scale;
+    let mut envs = VecEnv::new(config, 1)?;
+    let model = ThermalModel::new(scenario.params.clone().unwrap_or_else(ThermalParams::a1));
+    envs.set_temperatures(0, scenario.ambient_c, &[scenario.initial_c; NUM_MOTORS]);
+    let mut controller = TrotController::new(scenario.speed_m_s);
+    let (mut speed_sum, mut steps) = (0.0f32, 0usize);
+    let mut crossing = None;
+    let max_steps = (scenario.max_duration_s / dt) as usize;
+    while steps < max_steps {
+        let base = envs.envs()[0].world().base_state();
+        let yaw = yaw_of(base.rotation);
+        let velocity = base.linear_velocity;
+        let forward = velocity.x * yaw.cos() + velocity.y * yaw.sin();
+        let lateral = -velocity.x * yaw.sin() + velocity.y * yaw.cos();
+        let actions = controller.actions(steps as f32 * dt, scale, yaw, base.angular_velocity.z, forward, lateral);
+        envs.step(&actions, None)?;
+        steps += 1;
+        speed_sum += velocity.x.hypot(velocity.y);
+        if let Some(event) = envs.envs()[0].thermal().first_overheat {
+            crossing = Some(event);
+            break;
+        }
+    }
+    let final_temperatures = envs.envs()[0].thermal().motor_temperatures();
+    let hottest = crossing.map(|event| event.motor).unwrap_or_else(|| argmax(&final_temperatures));
+    Ok(CalibrationReport {
+        seconds_to_60c: crossing.map(|event| event.time_s),
+        hottest_motor: MOTOR_NAMES[hottest].to_string(),
+        final_temperatures_c: final_temperatures.to_vec(),
+        mean_speed_m_s: speed_sum / steps.max(1) as f32,
+        walked_s: steps as f32 * dt,
+        cooling_time_constants_s: cooling_time_constants(&model, scenario.ambient_c, 60.0),
+        scenario: scenario.clone(),
+    })
+}
+
+fn argmax(values: &[f32; NUM_JOINTS]) -> usize {
+    (0..values.len()).fold(0, |best, index| if values[index] > values[best] { index } else { best })
+}
+
+/// Time for each motor to cover 1 - 1/e of its way from `start` (C) to its rest steady state, s.
+pub fn cooling_time_constants(model: &ThermalModel, ambient: f64, start: f64) -> Vec<f64> {
+    let mut temperatures = NodeVector::from_element(ambient);
+    for motor in 0..NUM_MOTORS {
+        temperatures[motor] = start;
+    }
+    temperatures[crate::thermal::COMPUTER] = ambient + model.computer_steady_offset();
+    let rest_heat = |t: &NodeVector| model.heat_inputs(&[0.0; NUM_MOTORS], &[0.0; NUM_MOTORS], t);
+    // Steady state at rest: march four hours.
+    let mut steady = temperatures;
+    for _ in 0..(4.0 * 3600.0 / model.params.interval_s) as usize {
+        let heat = rest_heat(&steady);
+        model.step(&mut steady, &heat, 0.0);
+    }
+    let mut constants = vec![f64::NAN; NUM_MOTORS];
+    let mut time = 0.0;
+    while constants.iter().any(|value| value.is_nan()) && time < 4.0 * 3600.0 {
+        let heat = rest_heat(&temperatures);
+        model.step(&mut temperatures, &heat, 0.0);
+        time += model.params.interval_s;
+        for motor in 0..NUM_MOTORS {
+            let remaining = (temperatures[motor] - steady[motor]) / (start - steady[motor]);
+            if constants[motor].is_nan() && remaining <= (-1.0f64).exp() {
+                constants[motor] = time;
+            }
+        }
+    }
+    constants
+}

@@ -1,0 +1,91 @@
+//! Thermal model in the loop (issue: thermal): the calibration target, and the residual and MTP
+//! stages' observations carrying the temperatures.
+
+use thermoloco_envs::calibration::{self, CalibrationScenario};
+use thermoloco_envs::config::RandomizationConfig;
+use thermoloco_envs::terrain::TerrainConfig;
+use thermoloco_envs::thermal::ThermalConfig;
+use thermoloco_envs::{EnvConfig, Stage, VecEnv};
+
+#[test]
+fn calibration_scenario_meets_the_papers_hardware_targets() {
+    let report = calibration::run(&CalibrationScenario::default()).unwrap();
+    let seconds = report.seconds_to_60c.expect("a motor must reach 60 C within 10 min");
+    assert!((240.0..=360.0).contains(&seconds), "60 C after {seconds} s, target 5 min +- 1 min");
+    assert!(report.hottest_motor.ends_with("_calf"), "hottest motor {} is not a knee", report.hottest_motor);
+    assert!((report.mean_speed_m_s - 1.0).abs() < 0.15, "walked at {} m/s", report.mean_speed_m_s);
+    for constant in &report.cooling_time_constants_s {
+        assert!((600.0..=1800.0).contains(constant), "cooling time constant {constant} s outside 10-30 min");
+    }
+}
+
+fn stage_config(stage: Stage) -> EnvConfig {
+    EnvConfig {
+        num_envs: 4,
+        stage,
+        terrain: TerrainConfig::flat(),
+        randomization: RandomizationConfig::none(),
+        thermal: ThermalConfig { initial_motor_c: [50.0, 50.0], ambient_c: [20.0, 20.0], ..ThermalConfig::default() },
+        ..EnvConfig::default()
+    }
+}
+
+#[test]
+fn residual_observation_carries_temperatures_and_the_last_residual_action() {
+    let mut envs = VecEnv::new(stage_config(Stage::Residual), 1).unwrap();
+    let layout = envs.layout().clone();
+    assert_eq!((layout.actor_size, layout.critic_size, layout.frame_size), (73, 266, 45));
+    let nominal = vec![0.0; 4 * 12];
+    let residual: Vec<f32> = (0..4 * 12).map(|index| 0.01 * (index % 12) as f32).collect();
+    let buffers = envs.step(&nominal, Some(&residual)).unwrap();
+    assert_eq!(buffers.residual.len(), 4 * 73);
+    for env in 0..4 {
+        let row = &buffers.residual[env * 73..(env + 1) * 73];
+        let temperatures = &buffers.temperatures[env * 12..(env + 1) * 12];
+        for motor in 0..12 {
+            let expected = (temperatures[motor] - 40.0) / 20.0;
+            assert!((row[33 + motor] - expected).abs() < 1e-5, "temperature block");
+            assert!(temperatures[motor] > 45.0 && temperatures[motor] < 55.0);
+        }
+        assert!(row[45..61].iter().all(|value| *value == 0.0), "latent block is the encoder's");
+        assert_eq!(&row[61..73], &residual[env * 12..(env + 1) * 12]);
+        // The critic starts with the noise-free residual observation.
+        let critic = &buffers.critic[env * 266..(env + 1) * 266];
+        assert!((critic[33] - row[33]).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn mtp_frames_and_histories_include_temperatures() {
+    let mut envs = VecEnv::new(stage_config(Stage::Mtp), 1).unwrap();
+    let buffers = envs.step(&vec![0.0; 4 * 12], None).unwrap();
+    assert_eq!(buffers.frames.len(), 4 * 57);
+    assert_eq!(buffers.histories.len(), 4 * 342);
+    assert_eq!(buffers.critic.len(), 4 * 250);
+    let temperature = buffers.temperatures[0];
+    assert!((buffers.frames[45] - (temperature - 40.0) / 20.0).abs() < 1e-5);
+}
+
+#[test]
+fn temperatures_rise_faster_under_load() {
+    let run = |crouch: bool| {
+        let mut config = stage_config(Stage::Nominal);
+        config.thermal.initial_motor_c = [20.0, 20.0];
+        let mut envs = VecEnv::new(config, 1).unwrap();
+        // A deep crouch (thigh +0.25 rad, knee -0.5 rad) loads the knees far more than standing.
+        let mut actions = vec![0.0; 4 * 12];
+        if crouch {
+            for leg in 0..16 {
+                actions[3 * leg + 1] = 1.0;
+                actions[3 * leg + 2] = -2.0;
+            }
+        }
+        for _ in 0..500 {
+            envs.step(&actions, None).unwrap();
+        }
+        envs.buffers().temperatures[2] - 20.0
+    };
+    let (standing, crouching) = (run(false), run(true));
+    assert!(standing > 0.0, "driver heat must warm a standing motor ({standing} C)");
+    assert!(crouching > 1.5 * standing, "crouching knee +{crouching} C vs standing +{standing} C after 10 s");
+}
