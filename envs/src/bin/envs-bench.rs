@@ -75,6 +75,26 @@ fn measure(terrain: &TerrainConfig, num_envs: usize, threads: usize, steps: usiz
     Ok((num_envs * steps) as f64 / start.elapsed().as_secs_f64())
 }
 
+/// Seconds per env of one thermal update (RMS torques -> heat inputs -> interpolated ZOH step).
+fn thermal_update_seconds(updates: usize) -> f64 {
+    use thermoloco_envs::thermal::{MotorThermalState, ThermalModel};
+    let model = ThermalModel::a1();
+    let mut states: Vec<MotorThermalState> = (0..64).map(|_| MotorThermalState::new(25.0)).collect();
+    let torques: Vec<f32> = (0..12).map(|index| 3.0 + index as f32).collect();
+    let speeds = [2.0f32; 12];
+    let start = Instant::now();
+    for round in 0..updates / 64 {
+        for state in &mut states {
+            for _ in 0..4 {
+                state.accumulate(&torques, &speeds);
+            }
+            state.advance(&model, 0.01 * (round % 200) as f32, 0.0);
+        }
+    }
+    std::hint::black_box(&states);
+    start.elapsed().as_secs_f64() / (updates / 64 * 64) as f64
+}
+
 fn memory_per_env(terrain: &TerrainConfig) -> anyhow::Result<(f64, f64)> {
     let before = resident_bytes();
     let small = VecEnv::new(EnvConfig { num_envs: 64, terrain: terrain.clone(), ..EnvConfig::default() }, 1)?;
@@ -149,6 +169,15 @@ fn main() -> anyhow::Result<()> {
                     report.insert(format!("rapier_{name}_steps_per_s_{threads}t"), json!(rate.round()));
                 }
             }
+        }
+    }
+    let thermal = thermal_update_seconds(640_000);
+    report.insert("thermal_update_seconds_per_env".into(), json!(thermal));
+    for name in ["flat", "rough"] {
+        if let Some(rate) = report.get(&format!("rapier_{name}_steps_per_s_1t")).and_then(Value::as_f64) {
+            let share = thermal * rate;
+            println!("thermal update: {:.2} us per env, {:.2} % of a {name} env step", thermal * 1e6, share * 100.0);
+            report.insert(format!("thermal_share_of_{name}_env_step"), json!((share * 1e4).round() / 1e4));
         }
     }
     let (per_env, shared) = memory_per_env(&rough_grid())?;
