@@ -31,6 +31,14 @@ pub enum EnvError {
         #[source]
         source: std::io::Error,
     },
+    /// A thermal log is malformed; names the file, line and column.
+    #[error("bad thermal log {location}: {reason}")]
+    Log {
+        /// `path, line N, column NAME` as far as known.
+        location: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// The robot description is inconsistent (unknown parent, bad axis, ...).
     #[error("invalid robot description: {0}")]
     InvalidRobot(String),

@@ -6,6 +6,8 @@
 //! depend on the body speed v through G_iE(v) = G_nat + G_forced (v / v_ref)^n, so they are
 //! precomputed on bins uniform in sqrt(v) and interpolated linearly.
 
+pub mod fit;
+pub mod log;
 mod params;
 mod state;
 
