@@ -142,3 +142,88 @@ pub fn cooling_time_constants(model: &ThermalModel, ambient: f64, start: f64) ->
     }
     constants
 }
+
+/// The Table II heating check on one evaluation course, with the scripted trot standing in for the
+/// nominal policy until one exists: 3 kg, motors at 58 C, 1 m/s forward, up to 30 s per trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct CourseReport {
+    /// `stairs_course` or `slope_course`.
+    pub terrain: String,
+    /// Trials run.
+    pub trials: usize,
+    /// Trials that crossed the 6 m course.
+    pub crossed: usize,
+    /// Trials in which a motor exceeded 60 C.
+    pub overheated: usize,
+    /// Mean over trials of the peak motor temperature, C.
+    pub mean_peak_c: f32,
+    /// Mean heating rate of the hottest motor, C/s.
+    pub mean_heating_rate_c_per_s: f32,
+}
+
+/// Runs `trials` scripted-trot trials on a course (`TerrainKind::StairsCourse` or `SlopeCourse`).
+pub fn run_course(
+    kind: crate::terrain::TerrainKind,
+    trials: usize,
+    params: Option<ThermalParams>,
+) -> Result<CourseReport> {
+    let terrain = TerrainConfig { kind, ..TerrainConfig::default() };
+    let config = EnvConfig {
+        num_envs: trials,
+        terrain,
+        randomization: RandomizationConfig {
+            added_mass_kg: [3.0, 3.0],
+            xy_offset_m: 0.3,
+            ..RandomizationConfig::none()
+        },
+        sim: SimConfig { episode_length_s: 40.0, ..SimConfig::default() },
+        thermal: crate::thermal::ThermalConfig { params, ..Default::default() },
+        ..EnvConfig::default()
+    };
+    let dt = config.policy_dt();
+    let scale = config.control.action_scale;
+    let mut envs = VecEnv::new(config, 1)?;
+    for index in 0..trials {
+        envs.set_temperatures(index, 25.0, &[58.0; NUM_MOTORS]);
+    }
+    let start_x: Vec<f32> = envs.envs().iter().map(|env| env.world().base_state().position.x).collect();
+    let mut controllers = vec![TrotController::new(1.0); trials];
+    let mut finished = vec![None::<(bool, f32)>; trials];
+    let steps = (30.0 / dt) as usize;
+    for step in 0..steps {
+        let mut actions = Vec::with_capacity(trials * NUM_JOINTS);
+        for (env, controller) in envs.envs().iter().zip(controllers.iter_mut()) {
+            let base = env.world().base_state();
+            let yaw = yaw_of(base.rotation);
+            let velocity = base.linear_velocity;
+            let forward = velocity.x * yaw.cos() + velocity.y * yaw.sin();
+            let lateral = -velocity.x * yaw.sin() + velocity.y * yaw.cos();
+            actions.extend(controller.actions(step as f32 * dt, scale, yaw, base.angular_velocity.z, forward, lateral));
+        }
+        envs.step(&actions, None)?;
+        for report in envs.drain_reports() {
+            finished[report.env_id].get_or_insert((false, step as f32 * dt));
+        }
+        for (index, env) in envs.envs().iter().enumerate() {
+            // Crossed: 6 m of course past the 3 m run-up, measured from the spawn point at x = 1.5.
+            if finished[index].is_none() && env.world().base_state().position.x - start_x[index] > 1.5 + 6.0 {
+                finished[index] = Some((true, step as f32 * dt));
+            }
+        }
+        if finished.iter().all(Option::is_some) {
+            break;
+        }
+    }
+    let peaks: Vec<f32> = envs.envs().iter().map(|env| env.thermal().peak_c).collect();
+    let overheated = envs.envs().iter().filter(|env| env.thermal().first_overheat.is_some()).count();
+    let durations: Vec<f32> = finished.iter().map(|value| value.map_or(30.0, |(_, time)| time.max(dt))).collect();
+    let rate = peaks.iter().zip(&durations).map(|(peak, time)| (peak - 58.0) / time).sum::<f32>() / trials as f32;
+    Ok(CourseReport {
+        terrain: format!("{kind:?}"),
+        trials,
+        crossed: finished.iter().filter(|value| matches!(value, Some((true, _)))).count(),
+        overheated,
+        mean_peak_c: peaks.iter().sum::<f32>() / trials as f32,
+        mean_heating_rate_c_per_s: rate,
+    })
+}

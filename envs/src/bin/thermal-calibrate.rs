@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Parser;
 use thermoloco_envs::calibration::{self, CalibrationScenario};
+use thermoloco_envs::terrain::TerrainKind;
 use thermoloco_envs::thermal::ThermalParams;
 
 /// Command-line arguments.
@@ -22,6 +23,12 @@ struct Args {
     /// Payload, kg.
     #[arg(long, default_value_t = 3.0)]
     payload_kg: f32,
+    /// Also run the Table II heating check on the stairs and slope courses (scripted trot, 3 kg, 58 C).
+    #[arg(long)]
+    courses: bool,
+    /// Trials per course.
+    #[arg(long, default_value_t = 8)]
+    trials: usize,
     /// Longest walk, s.
     #[arg(long, default_value_t = 600.0)]
     max_duration_s: f32,
@@ -43,7 +50,15 @@ fn main() -> anyhow::Result<()> {
         ..Default::default()
     };
     let report = calibration::run(&scenario)?;
-    let text = serde_json::to_string_pretty(&report)?;
+    let mut value = serde_json::to_value(&report)?;
+    if args.courses {
+        let mut courses = Vec::new();
+        for kind in [TerrainKind::StairsCourse, TerrainKind::SlopeCourse] {
+            courses.push(calibration::run_course(kind, args.trials, scenario.params.clone())?);
+        }
+        value["courses"] = serde_json::to_value(courses)?;
+    }
+    let text = serde_json::to_string_pretty(&value)?;
     println!("{text}");
     if let Some(path) = &args.json {
         std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))?;

@@ -160,7 +160,8 @@ pub fn fit(log: &ThermalLog, prior: &ThermalParams, window_s: f64) -> Result<Fit
             for (column, value) in sum.iter().enumerate() {
                 design[(row_index, column)] = *value;
             }
-            target[row_index] = log.rows[start + window].temperatures[motor] - log.rows[start].temperatures[motor] - known;
+            target[row_index] =
+                log.rows[start + window].temperatures[motor] - log.rows[start].temperatures[motor] - known;
             row_index += 1;
         }
     }
@@ -188,7 +189,12 @@ fn solve(design: DMatrix<f64>, target: DVector<f64>, prior: &ThermalParams, wind
         let standard_error = (variance * covariance[(column, column)]).sqrt() / scales[column];
         let relative = standard_error / theta[column].abs().max(1e-300);
         let identified = relative <= MAX_RELATIVE_ERROR && theta[column] > 0.0;
-        groups.push(FittedGroup { name: GROUPS[column], value: theta[column], relative_standard_error: relative, identified });
+        groups.push(FittedGroup {
+            name: GROUPS[column],
+            value: theta[column],
+            relative_standard_error: relative,
+            identified,
+        });
     }
     let value = |column: usize| if groups[column].identified { groups[column].value } else { prior_values[column] };
     let mut params = prior.clone();
@@ -198,7 +204,8 @@ fn solve(design: DMatrix<f64>, target: DVector<f64>, prior: &ThermalParams, wind
     params.coupling.hip_thigh_w_per_k = value(2) * capacity;
     params.coupling.thigh_calf_w_per_k = value(3) * capacity;
     let joule = value(4) * capacity;
-    params.motor.torque_constant_nm_per_a = (1.5 * params.motor.phase_resistance_ohm / joule).sqrt() / params.motor.gear_ratio;
+    params.motor.torque_constant_nm_per_a =
+        (1.5 * params.motor.phase_resistance_ohm / joule).sqrt() / params.motor.gear_ratio;
     params.motor.driver_heat_w = value(5) * capacity;
     params.motor.friction_coulomb_w_per_rad_s = value(6) * capacity;
     params.motor.friction_viscous_w_per_rad2_s2 = value(7) * capacity;
