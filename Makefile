@@ -1,25 +1,40 @@
 # thermoloco: fresh-machine entry points. `make train` runs the main job, `make test` the tests.
-# Both build what they need themselves (the Rust toolchain is the machine's; nothing else is needed yet).
+# Both install what they need themselves: `make setup` fetches libtorch (the PyPI torch wheel) once
+# into a cache folder outside the clone and links it as .libtorch (see .cargo/config.toml).
 
 CARGO ?= cargo
-THREADS ?= $(shell nproc)
+PYTHON ?= python3
+TORCH_VERSION := 2.11.0
+TORCH_CACHE ?= $(HOME)/.cache/thermoloco/torch-$(TORCH_VERSION)
 
-.PHONY: train test test-unit test-slow bench demo fmt clippy
+.PHONY: setup train test test-unit test-slow bench demo fmt clippy
 
-## The main job. Until the learner lands (issue 4) this is the env demo: 64 robots standing on the
-## rough grid, then trotting (scripted) on flat ground, printing per-episode stats.
-train: demo
+## libtorch for tch 0.24: torch==2.11.0 from PyPI (the CUDA 13.0 build; CPU by default), installed
+## once per machine into $(TORCH_CACHE) and reused by every clone.
+setup:
+	@if [ ! -f "$(TORCH_CACHE)/torch/lib/libtorch.so" ]; then \
+		echo "installing torch==$(TORCH_VERSION) into $(TORCH_CACHE) (one time, ~5 GB)"; \
+		rm -rf "$(TORCH_CACHE).partial"; \
+		$(PYTHON) -m pip install --quiet --disable-pip-version-check --target "$(TORCH_CACHE).partial" torch==$(TORCH_VERSION) && \
+		mv "$(TORCH_CACHE).partial" "$(TORCH_CACHE)"; \
+	fi
+	@ln -sfn "$(TORCH_CACHE)/torch" .libtorch
 
+## The main job: single-machine training of the laptop preset (resumes from runs/laptop).
+train: setup
+	$(CARGO) run --release -p thermoloco-learner --bin thermoloco -- train --preset laptop
+
+## The env demo: 64 robots standing on the rough grid, then trotting (scripted) on flat ground.
 demo:
 	$(CARGO) run --release -p thermoloco-envs --example stand
 
-## Every test: unit tests, then the slower fidelity suite (minutes).
-test: test-unit test-slow
+## Every test: unit tests, then the slower suites (minutes).
+test: setup test-unit test-slow
 
-test-unit:
+test-unit: setup
 	$(CARGO) test --release --workspace --exclude thermoloco-tests
 
-test-slow:
+test-slow: setup
 	$(CARGO) test --release -p thermoloco-tests -- --test-threads=1
 
 BENCH_VENV ?= target/bench-venv

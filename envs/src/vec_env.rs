@@ -172,6 +172,14 @@ impl VecEnv {
         Ok(&self.buffers)
     }
 
+    /// Resets every env now (applying pending terrain levels) and refreshes the observations.
+    pub fn reset_all(&mut self) {
+        let shared = &self.shared;
+        let envs = &mut self.envs;
+        self.pool.install(|| envs.par_iter_mut().for_each(|env| env.reset(shared)));
+        self.observe_all();
+    }
+
     /// Takes the reports of the episodes that ended since the last call, in env order.
     pub fn drain_reports(&mut self) -> Vec<EpisodeReport> {
         self.reports.iter_mut().flat_map(std::mem::take).collect()

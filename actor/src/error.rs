@@ -1,0 +1,28 @@
+//! The error type of the actor crate.
+
+/// What can go wrong in a rollout worker.
+#[derive(Debug, thiserror::Error)]
+pub enum ActorError {
+    /// A weight tensor is missing from a policy update.
+    #[error("policy weights lack tensor `{0}`")]
+    MissingTensor(String),
+    /// A weight tensor has the wrong shape or element count.
+    #[error("tensor `{name}` has shape {actual:?}, expected {expected}")]
+    BadShape {
+        /// Tensor name.
+        name: String,
+        /// Shape received.
+        actual: Vec<usize>,
+        /// What was expected.
+        expected: String,
+    },
+    /// A weight is NaN or infinite.
+    #[error("tensor `{0}` holds a non-finite value")]
+    NonFinite(String),
+    /// The env failed.
+    #[error(transparent)]
+    Env(#[from] thermoloco_envs::EnvError),
+}
+
+/// Shorthand result type of the actor crate.
+pub type Result<T> = std::result::Result<T, ActorError>;

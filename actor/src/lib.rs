@@ -1,0 +1,12 @@
+//! thermoloco-actor: rollout workers that step envs with a pure-Rust forward pass of the policy
+//! (no libtorch), the same code a remote actor or a robot runs.
+
+pub mod error;
+pub mod mlp;
+pub mod policy;
+pub mod rollout;
+
+pub use error::{ActorError, Result};
+pub use mlp::{Mlp, NamedTensors, Tensor};
+pub use policy::{NominalPolicy, PolicyShape};
+pub use rollout::{Rollout, RolloutWorker};

@@ -1,0 +1,103 @@
+//! The rollout worker: steps a `VecEnv` with the pure-Rust policy and records what PPO needs.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use thermoloco_envs::layout::NUM_JOINTS;
+use thermoloco_envs::{EpisodeReport, VecEnv};
+
+use crate::error::Result;
+use crate::policy::{gaussian_log_prob, NominalPolicy};
+
+/// One rollout of `steps` policy steps of `envs` envs, time-major ([T, N, ...]) flat buffers.
+#[derive(Debug, Clone, Default)]
+pub struct Rollout {
+    /// Policy steps.
+    pub steps: usize,
+    /// Envs.
+    pub envs: usize,
+    /// Encoder histories before each step, shape [T, N, history].
+    pub histories: Vec<f32>,
+    /// Critic observations before each step, shape [T, N, critic].
+    pub critic: Vec<f32>,
+    /// Critic observations after each step (the terminal one where the episode ended), shape [T, N, critic].
+    pub next_critic: Vec<f32>,
+    /// Sampled raw actions, shape [T, N, 12].
+    pub actions: Vec<f32>,
+    /// Action means, shape [T, N, 12].
+    pub means: Vec<f32>,
+    /// Log-probabilities of the actions, shape [T, N].
+    pub log_probs: Vec<f32>,
+    /// Rewards, shape [T, N].
+    pub rewards: Vec<f32>,
+    /// 1 where the episode ended at the step, shape [T, N].
+    pub dones: Vec<u8>,
+    /// 1 where it ended by time-out, shape [T, N].
+    pub time_outs: Vec<u8>,
+    /// Critic observations after the last step (bootstrap), shape [N, critic].
+    pub last_critic: Vec<f32>,
+    /// Action std used, shape [12].
+    pub std: Vec<f32>,
+    /// Episodes that ended during the rollout.
+    pub reports: Vec<EpisodeReport>,
+}
+
+/// Steps envs with a policy; owns the action-noise stream.
+pub struct RolloutWorker {
+    /// The envs.
+    pub envs: VecEnv,
+    rng: ChaCha8Rng,
+}
+
+impl RolloutWorker {
+    /// A worker over `envs` with action noise seeded by `seed`.
+    pub fn new(envs: VecEnv, seed: u64) -> Self {
+        Self { envs, rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_ac70) }
+    }
+
+    /// Restarts the action-noise stream from `seed` (the learner reseeds per iteration, so that a
+    /// resumed run draws the same noise as a straight one).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_ac70);
+    }
+
+    /// Collects `steps` policy steps; `deterministic` acts with the means (evaluation).
+    pub fn collect(&mut self, policy: &NominalPolicy, steps: usize, deterministic: bool) -> Result<Rollout> {
+        let count = self.envs.num_envs();
+        let layout = self.envs.layout().clone();
+        let mut rollout = Rollout { steps, envs: count, std: policy.std.clone(), ..Rollout::default() };
+        rollout.histories.reserve(steps * count * layout.history_size);
+        rollout.critic.reserve(steps * count * layout.critic_size);
+        for _ in 0..steps {
+            let buffers = self.envs.buffers();
+            rollout.histories.extend_from_slice(&buffers.histories);
+            rollout.critic.extend_from_slice(&buffers.critic);
+            let output = policy.forward(&buffers.histories, count);
+            let mut actions = output.mean.clone();
+            if !deterministic {
+                for (index, action) in actions.iter_mut().enumerate() {
+                    let noise: f32 = StandardNormal.sample(&mut self.rng);
+                    *action += policy.std[index % NUM_JOINTS] * noise;
+                }
+            }
+            for env in 0..count {
+                let range = env * NUM_JOINTS..(env + 1) * NUM_JOINTS;
+                rollout.log_probs.push(gaussian_log_prob(&actions[range.clone()], &output.mean[range], &policy.std));
+            }
+            let buffers = self.envs.step(&actions, None)?;
+            rollout.rewards.extend_from_slice(&buffers.rewards);
+            rollout.dones.extend_from_slice(&buffers.dones);
+            rollout.time_outs.extend_from_slice(&buffers.time_outs);
+            let critic_size = layout.critic_size;
+            for env in 0..count {
+                let source = if buffers.dones[env] == 1 { &buffers.terminal_critic } else { &buffers.critic };
+                rollout.next_critic.extend_from_slice(&source[env * critic_size..(env + 1) * critic_size]);
+            }
+            rollout.actions.extend_from_slice(&actions);
+            rollout.means.extend_from_slice(&output.mean);
+            rollout.reports.extend(self.envs.drain_reports());
+        }
+        rollout.last_critic = self.envs.buffers().critic.clone();
+        Ok(rollout)
+    }
+}

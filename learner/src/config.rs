@@ -1,0 +1,241 @@
+//! Training configuration: env, networks, PPO, estimator, curricula, stage budgets, checkpoints.
+//! Presets: `laptop` (this 2-core machine), `paper` (the paper's sizes), `smoke` (tests).
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+use thermoloco_envs::terrain::TerrainKind;
+use thermoloco_envs::{EnvConfig, Stage};
+
+use crate::error::{invalid, LearnerError, Result};
+use crate::ppo::{HimConfig, PpoConfig};
+
+/// Network sizes.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct NetworkConfig {
+    /// Actor hidden sizes ([512, 256, 128]).
+    pub actor_hidden: Vec<usize>,
+    /// Critic hidden sizes ([512, 256, 128]).
+    pub critic_hidden: Vec<usize>,
+    /// Encoder hidden sizes ([128, 64], HIMLoco).
+    pub encoder_hidden: Vec<usize>,
+}
+
+impl Default for NetworkConfig {
+    fn default() -> Self {
+        Self { actor_hidden: vec![512, 256, 128], critic_hidden: vec![512, 256, 128], encoder_hidden: vec![128, 64] }
+    }
+}
+
+/// Curricula owned by the learner (legged_gym / HIMLoco rules, FACTS.md section 2).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct CurriculumConfig {
+    /// Move envs between terrain levels by distance walked.
+    pub terrain: bool,
+    /// Widen the vx command range when tracking is good.
+    pub commands: bool,
+    /// Tracking fraction (sum of tracking_lin_vel / its maximum) that widens the range (0.8).
+    pub command_threshold: f32,
+    /// Widening step of each end of the vx range, m/s (0.5 legged_gym; HIMLoco 0.2).
+    pub command_step: f32,
+    /// Largest |vx| the curriculum reaches, m/s (2.0, paper).
+    pub max_lin_vel_x: f32,
+}
+
+impl Default for CurriculumConfig {
+    fn default() -> Self {
+        Self { terrain: true, commands: true, command_threshold: 0.8, command_step: 0.5, max_lin_vel_x: 2.0 }
+    }
+}
+
+/// Sample budgets of the stages; iterations follow from envs x steps per env.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct BudgetConfig {
+    /// Nominal stage samples (paper: 6000 iterations x 4096 envs x 24 steps).
+    pub nominal_samples: u64,
+}
+
+impl Default for BudgetConfig {
+    fn default() -> Self {
+        Self { nominal_samples: 50_000_000 }
+    }
+}
+
+/// Everything a training run needs.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Master seed.
+    pub seed: u64,
+    /// Threads for env stepping (0: all cores).
+    pub threads: usize,
+    /// Run folder (checkpoints, logs).
+    pub run_dir: PathBuf,
+    /// Checkpoint every this many iterations.
+    pub checkpoint_every: usize,
+    /// Checkpoints kept.
+    pub keep_checkpoints: usize,
+    /// `cpu` or `cuda`.
+    pub device: String,
+    /// The environments.
+    pub env: EnvConfig,
+    /// Networks.
+    pub networks: NetworkConfig,
+    /// PPO.
+    pub ppo: PpoConfig,
+    /// HIM estimator.
+    pub him: HimConfig,
+    /// Curricula.
+    pub curriculum: CurriculumConfig,
+    /// Stage budgets.
+    pub budget: BudgetConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self::laptop()
+    }
+}
+
+impl TrainConfig {
+    /// Fits this 2-core machine: 512 envs on the terrain grid, 24 steps per env.
+    pub fn laptop() -> Self {
+        let mut env = EnvConfig { num_envs: 512, ..EnvConfig::default() };
+        env.terrain.kind = TerrainKind::Grid;
+        Self {
+            seed: 1,
+            threads: 0,
+            run_dir: PathBuf::from("runs/laptop"),
+            checkpoint_every: 50,
+            keep_checkpoints: 5,
+            device: "cpu".into(),
+            env,
+            networks: NetworkConfig::default(),
+            ppo: PpoConfig::default(),
+            him: HimConfig::default(),
+            curriculum: CurriculumConfig::default(),
+            budget: BudgetConfig::default(),
+        }
+    }
+
+    /// The paper's sizes: 4096 envs for the nominal stage, 6000 iterations.
+    pub fn paper() -> Self {
+        let mut config = Self::laptop();
+        config.run_dir = PathBuf::from("runs/paper");
+        config.env.num_envs = 4096;
+        config.budget.nominal_samples = 6000 * 4096 * config.ppo.steps_per_env as u64;
+        config
+    }
+
+    /// A tiny configuration for tests: few envs, small grid, short budget.
+    pub fn smoke() -> Self {
+        let mut config = Self::laptop();
+        config.run_dir = PathBuf::from("runs/smoke");
+        config.env.num_envs = 8;
+        config.env.terrain.num_levels = 3;
+        config.env.terrain.num_columns = 4;
+        config.env.terrain.border_m = 2.0;
+        config.env.terrain.max_initial_level = 2;
+        config.ppo.steps_per_env = 8;
+        config.budget.nominal_samples = 8 * 8 * 6;
+        config.checkpoint_every = 1;
+        config
+    }
+
+    /// A named preset.
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "laptop" => Ok(Self::laptop()),
+            "paper" => Ok(Self::paper()),
+            "smoke" => Ok(Self::smoke()),
+            other => Err(invalid("preset", format!("unknown preset `{other}` (laptop, paper, smoke)"))),
+        }
+    }
+
+    /// Parses a TOML config (on top of the laptop preset's defaults) and validates it.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let config: Self =
+            toml::from_str(text).map_err(|source| LearnerError::Toml { what: "train config".into(), source })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Samples per iteration.
+    pub fn samples_per_iteration(&self) -> u64 {
+        (self.env.num_envs * self.ppo.steps_per_env) as u64
+    }
+
+    /// Iterations of the nominal stage implied by its sample budget.
+    pub fn nominal_iterations(&self) -> usize {
+        self.budget.nominal_samples.div_ceil(self.samples_per_iteration()) as usize
+    }
+
+    /// Checks every field; names the first at fault.
+    pub fn validate(&self) -> Result<()> {
+        self.env.validate()?;
+        if self.env.stage != Stage::Nominal {
+            return Err(invalid(
+                "env.stage",
+                "this learner trains the nominal stage; residual and MTP are not implemented yet",
+            ));
+        }
+        let ppo = &self.ppo;
+        if ppo.steps_per_env == 0 || ppo.epochs == 0 || ppo.minibatches == 0 {
+            return Err(invalid("ppo.steps_per_env", "steps per env, epochs and minibatches must be at least 1"));
+        }
+        if self.samples_per_iteration() < ppo.minibatches as u64 {
+            return Err(invalid("ppo.minibatches", "more minibatches than samples per iteration"));
+        }
+        for (field, value) in
+            [("ppo.learning_rate", ppo.learning_rate), ("ppo.initial_std", ppo.initial_std), ("ppo.clip", ppo.clip)]
+        {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(invalid(field, format!("must be positive, got {value}")));
+            }
+        }
+        if !(0.0..=1.0).contains(&ppo.gamma) || !(0.0..=1.0).contains(&ppo.lambda) {
+            return Err(invalid("ppo.gamma", "gamma and lambda must be in [0, 1]"));
+        }
+        if self.networks.actor_hidden.is_empty() || self.networks.critic_hidden.is_empty() {
+            return Err(invalid("networks.actor_hidden", "needs at least one hidden layer"));
+        }
+        if self.him.prototypes == 0 || self.him.sinkhorn_iterations == 0 {
+            return Err(invalid("him.prototypes", "prototypes and Sinkhorn iterations must be at least 1"));
+        }
+        if self.checkpoint_every == 0 || self.keep_checkpoints == 0 {
+            return Err(invalid("checkpoint_every", "checkpoint interval and count must be at least 1"));
+        }
+        if self.device != "cpu" && self.device != "cuda" {
+            return Err(invalid("device", format!("`{}` is neither cpu nor cuda", self.device)));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_validate_and_translate_budgets() {
+        for name in ["laptop", "paper", "smoke"] {
+            TrainConfig::preset(name).unwrap().validate().unwrap();
+        }
+        let paper = TrainConfig::paper();
+        assert_eq!(paper.nominal_iterations(), 6000);
+        assert_eq!(paper.samples_per_iteration(), 4096 * 24);
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        let error = TrainConfig::from_toml_str("[ppo]\nlearning_rate = -1.0\n").unwrap_err().to_string();
+        assert!(error.contains("ppo.learning_rate"), "{error}");
+        let error = TrainConfig::from_toml_str("[ppo]\nlearnig_rate = 1.0\n").unwrap_err().to_string();
+        assert!(error.contains("learnig_rate"), "{error}");
+        let error = TrainConfig::from_toml_str("device = \"tpu\"\n").unwrap_err().to_string();
+        assert!(error.contains("device"), "{error}");
+    }
+}

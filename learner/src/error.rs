@@ -1,0 +1,59 @@
+//! The error type of the learner crate.
+
+use std::path::PathBuf;
+
+/// What can go wrong while training.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnerError {
+    /// A configuration value is invalid; names the field.
+    #[error("invalid config field `{field}`: {reason}")]
+    InvalidConfig {
+        /// Dotted field path.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A TOML config could not be parsed.
+    #[error("cannot parse config {what}: {source}")]
+    Toml {
+        /// Which document.
+        what: String,
+        /// Parser error with location.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// A checkpoint is missing, truncated or corrupted; names the path.
+    #[error("bad checkpoint {path}: {reason}")]
+    Checkpoint {
+        /// The checkpoint path.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// File I/O failed.
+    #[error("cannot access {path}: {source}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// libtorch failed.
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+    /// The envs failed.
+    #[error(transparent)]
+    Env(#[from] thermoloco_envs::EnvError),
+    /// The rollout worker failed.
+    #[error(transparent)]
+    Actor(#[from] thermoloco_actor::ActorError),
+}
+
+/// Shorthand result type of the learner crate.
+pub type Result<T> = std::result::Result<T, LearnerError>;
+
+/// Builds an [`LearnerError::InvalidConfig`].
+pub fn invalid(field: &str, reason: impl Into<String>) -> LearnerError {
+    LearnerError::InvalidConfig { field: field.to_string(), reason: reason.into() }
+}

@@ -1,0 +1,19 @@
+//! thermoloco-learner: PPO on tch with the asymmetric actor-critic and the HIM estimator, the stage
+//! orchestration, curricula and checkpoints. Algorithms here know nothing of transport: rollouts come
+//! from a `thermoloco_actor::RolloutWorker` (in-process today).
+
+pub mod adam;
+pub mod checkpoint;
+pub mod config;
+pub mod curriculum;
+pub mod error;
+pub mod him;
+pub mod networks;
+pub mod ppo;
+pub mod returns;
+pub mod runner;
+pub mod weights;
+
+pub use config::TrainConfig;
+pub use error::{LearnerError, Result};
+pub use runner::{IterationLog, Runner};

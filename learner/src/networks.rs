@@ -1,0 +1,155 @@
+//! tch networks: the asymmetric actor-critic and the HIM estimator (FACTS.md section 3).
+
+use std::collections::BTreeMap;
+
+use tch::nn::{self, Module};
+use tch::{Device, Kind, Tensor};
+use thermoloco_actor::{NamedTensors, PolicyShape, Tensor as PlainTensor};
+use thermoloco_envs::layout::{ESTIMATE_SIZE, LATENT_SIZE, NUM_JOINTS};
+
+/// An MLP with ELU between layers and a linear output; parameters named `{path}.{k}.weight|bias`.
+#[derive(Debug)]
+pub struct Mlp {
+    layers: Vec<nn::Linear>,
+}
+
+impl Mlp {
+    /// Layers of sizes `sizes` (input first) under `path`.
+    pub fn new(path: nn::Path, sizes: &[usize]) -> Self {
+        let layers = sizes
+            .windows(2)
+            .enumerate()
+            .map(|(index, pair)| nn::linear(&path / index, pair[0] as i64, pair[1] as i64, Default::default()))
+            .collect();
+        Self { layers }
+    }
+
+    /// The output layer (the residual policy starts it at zero).
+    pub fn last_layer(&self) -> &nn::Linear {
+        &self.layers[self.layers.len() - 1]
+    }
+}
+
+impl Module for Mlp {
+    fn forward(&self, input: &Tensor) -> Tensor {
+        let mut current = input.shallow_clone();
+        for (index, layer) in self.layers.iter().enumerate() {
+            current = layer.forward(&current);
+            if index + 1 < self.layers.len() {
+                current = current.elu();
+            }
+        }
+        current
+    }
+}
+
+/// Sizes of every network of the nominal architecture.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NetworkSizes {
+    /// Actor and encoder sizes, shared with the pure-Rust forward pass.
+    pub policy: PolicyShape,
+    /// Critic input size.
+    pub critic_input: usize,
+    /// Critic hidden sizes.
+    pub critic_hidden: Vec<usize>,
+    /// Target encoder input (next privileged frame: frame without commands + base lin vel).
+    pub target_input: usize,
+    /// Number of prototypes (32).
+    pub prototypes: usize,
+}
+
+/// The nominal stage's trainable networks.
+pub struct NominalNetworks {
+    /// All parameters.
+    pub vs: nn::VarStore,
+    /// Actor MLP.
+    pub actor: Mlp,
+    /// Critic MLP.
+    pub critic: Mlp,
+    /// State-independent action std, shape [12].
+    pub std: Tensor,
+    /// HIM encoder MLP (history -> v_hat 3 + latent 16).
+    pub encoder: Mlp,
+    /// HIM target encoder (next privileged frame -> latent 16).
+    pub target: Mlp,
+    /// Prototypes, shape [32, 16].
+    pub prototypes: Tensor,
+    /// The sizes.
+    pub sizes: NetworkSizes,
+}
+
+/// Names of the parameters the PPO optimiser owns (the estimator's are the rest).
+pub fn is_policy_parameter(name: &str) -> bool {
+    name.starts_with("actor.") || name.starts_with("critic.") || name == "std"
+}
+
+impl NominalNetworks {
+    /// Builds freshly initialised networks (torch's default Linear init) with std `initial_std`.
+    pub fn new(sizes: NetworkSizes, initial_std: f64, device: Device) -> Self {
+        let vs = nn::VarStore::new(device);
+        let root = vs.root();
+        let actor = Mlp::new(&root / "actor", &sizes.policy.actor_sizes());
+        let mut critic_sizes = vec![sizes.critic_input];
+        critic_sizes.extend(&sizes.critic_hidden);
+        critic_sizes.push(1);
+        let critic = Mlp::new(&root / "critic", &critic_sizes);
+        let std = root.var("std", &[NUM_JOINTS as i64], nn::Init::Const(initial_std));
+        let encoder = Mlp::new(&root / "encoder", &sizes.policy.encoder_sizes());
+        let mut target_sizes = vec![sizes.target_input];
+        target_sizes.extend(&sizes.policy.encoder_hidden);
+        target_sizes.push(LATENT_SIZE);
+        let target = Mlp::new(&root / "target", &target_sizes);
+        let prototypes = root.var(
+            "prototypes",
+            &[sizes.prototypes as i64, LATENT_SIZE as i64],
+            nn::Init::Randn { mean: 0.0, stdev: 1.0 },
+        );
+        Self { vs, actor, critic, std, encoder, target, prototypes, sizes }
+    }
+
+    /// Encoder outputs on histories [B, H]: (v_hat [B, 3], normalised latent [B, 16]).
+    pub fn encode(&self, histories: &Tensor) -> (Tensor, Tensor) {
+        let output = self.encoder.forward(histories);
+        let velocity = output.narrow(1, 0, ESTIMATE_SIZE as i64);
+        let latent = normalise(&output.narrow(1, ESTIMATE_SIZE as i64, LATENT_SIZE as i64));
+        (velocity, latent)
+    }
+
+    /// Action means on histories [B, H] (newest frame first); the estimate enters detached.
+    pub fn action_mean(&self, histories: &Tensor) -> Tensor {
+        let (velocity, latent) = self.encode(histories);
+        let frame = histories.narrow(1, 0, self.sizes.policy.frame_size as i64);
+        let input = Tensor::cat(&[frame, velocity.detach(), latent.detach()], 1);
+        self.actor.forward(&input)
+    }
+
+    /// Critic values [B] on critic observations [B, C].
+    pub fn value(&self, critic: &Tensor) -> Tensor {
+        self.critic.forward(critic).squeeze_dim(1)
+    }
+
+    /// What actors need: encoder, actor and std as plain tensors.
+    pub fn policy_tensors(&self) -> NamedTensors {
+        let mut tensors = BTreeMap::new();
+        for (name, tensor) in self.vs.variables() {
+            if name.starts_with("actor.") || name.starts_with("encoder.") || name == "std" {
+                tensors.insert(name, to_plain(&tensor));
+            }
+        }
+        tensors
+    }
+}
+
+/// torch.nn.functional.normalize along dim 1.
+pub fn normalise(tensor: &Tensor) -> Tensor {
+    let norm = tensor.norm_scalaropt_dim(2.0, [1i64].as_slice(), true).clamp_min(1e-12);
+    tensor / norm
+}
+
+/// A tch tensor as a plain row-major f32 tensor.
+pub fn to_plain(tensor: &Tensor) -> PlainTensor {
+    let shape: Vec<usize> = tensor.size().iter().map(|value| *value as usize).collect();
+    let flat = tensor.detach().to_kind(Kind::Float).to_device(Device::Cpu).contiguous().view([-1]);
+    let values = Vec::<f32>::try_from(&flat).expect("a float tensor converts to Vec<f32>");
+    PlainTensor { shape, values }
+}

@@ -1,0 +1,316 @@
+//! The training loop, a short sequence of named steps as in rsl_rl's `OnPolicyRunner.learn`:
+//! broadcast weights, collect, compute returns, update, curricula, log, checkpoint.
+
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use tch::{Device, Tensor};
+use thermoloco_actor::{NominalPolicy, PolicyShape, Rollout, RolloutWorker};
+use thermoloco_envs::{EnvConfig, EpisodeReport, VecEnv};
+
+use crate::checkpoint::{self, Checkpoint, CheckpointMeta};
+use crate::config::TrainConfig;
+use crate::curriculum::{track_lin_frac, CurriculumContext, CurriculumState};
+use crate::error::{invalid, Result};
+use crate::networks::{NetworkSizes, NominalNetworks};
+use crate::ppo::{Batch, EstimatorColumns, Ppo, UpdateStats};
+use crate::returns;
+use crate::weights;
+
+/// What one iteration reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct IterationLog {
+    /// Iterations completed.
+    pub iteration: usize,
+    /// Samples so far.
+    pub samples: u64,
+    /// Wall time so far, s.
+    pub wall_time_s: f64,
+    /// Samples per second of this iteration.
+    pub samples_per_s: f64,
+    /// Seconds collecting.
+    pub collect_s: f64,
+    /// Seconds updating.
+    pub learn_s: f64,
+    /// Mean reward per step.
+    pub mean_reward: f32,
+    /// Episodes that ended.
+    pub episodes: usize,
+    /// Mean return of the ended episodes.
+    pub mean_episode_return: Option<f32>,
+    /// Mean episode length of the ended episodes, steps.
+    pub mean_episode_length: Option<f32>,
+    /// legged_gym's command-curriculum metric over the ended episodes.
+    pub track_lin_frac: Option<f32>,
+    /// Mean terrain level.
+    pub mean_terrain_level: f32,
+    /// vx command range.
+    pub lin_vel_x: [f32; 2],
+    /// Losses.
+    pub update: UpdateStats,
+}
+
+/// Learner state of a nominal-stage run.
+pub struct Runner {
+    /// Configuration.
+    pub config: TrainConfig,
+    /// Networks.
+    pub networks: NominalNetworks,
+    /// PPO state.
+    pub ppo: Ppo,
+    /// The in-process rollout source.
+    pub worker: RolloutWorker,
+    /// Curricula.
+    pub curriculum: CurriculumState,
+    /// Iterations completed.
+    pub iteration: usize,
+    /// Samples collected.
+    pub samples: u64,
+    /// Wall time of previous sessions of this run, s.
+    pub wall_time_s: f64,
+    columns: EstimatorColumns,
+    context: CurriculumContext,
+}
+
+fn device_of(name: &str) -> Result<Device> {
+    match name {
+        "cpu" => Ok(Device::Cpu),
+        _ if tch::Cuda::is_available() => Ok(Device::Cuda(0)),
+        _ => Err(invalid("device", "cuda requested but no CUDA device is available")),
+    }
+}
+
+fn network_sizes(config: &TrainConfig, envs: &VecEnv) -> NetworkSizes {
+    let layout = envs.layout();
+    NetworkSizes {
+        policy: PolicyShape {
+            frame_size: layout.frame_size,
+            history_size: layout.history_size,
+            encoder_hidden: config.networks.encoder_hidden.clone(),
+            actor_hidden: config.networks.actor_hidden.clone(),
+        },
+        critic_input: layout.critic_size,
+        critic_hidden: config.networks.critic_hidden.clone(),
+        target_input: layout.frame_size - 3 + 3,
+        prototypes: config.him.prototypes,
+    }
+}
+
+/// Seed of the envs built at `iteration` (envs are rebuilt and reset at a resume; see README).
+fn env_seed(config: &TrainConfig, iteration: usize) -> u64 {
+    config.seed.wrapping_mul(1_000_003).wrapping_add(iteration as u64)
+}
+
+impl Runner {
+    /// A fresh run, or the resumption of `checkpoint`.
+    pub fn new(config: TrainConfig, checkpoint: Option<Checkpoint>) -> Result<Self> {
+        config.validate()?;
+        let threads = if config.threads == 0 {
+            std::thread::available_parallelism().map_or(1, |count| count.get())
+        } else {
+            config.threads
+        };
+        tch::set_num_threads(threads as i32);
+        tch::manual_seed(config.seed as i64);
+        let device = device_of(&config.device)?;
+        let iteration = checkpoint.as_ref().map_or(0, |checkpoint| checkpoint.meta.iteration);
+        let env_config = EnvConfig { seed: env_seed(&config, iteration), ..config.env.clone() };
+        let envs = VecEnv::new(env_config, threads)?;
+        let layout = envs.layout().clone();
+        let columns = EstimatorColumns {
+            privileged_frame: (3, layout.frame_size as i64),
+            velocity: layout.critic_block("base_lin_vel").map(|(offset, _)| offset as i64).unwrap_or(45),
+        };
+        let context = CurriculumContext {
+            num_levels: envs.terrain().num_levels(),
+            tile_size_m: config.env.terrain.tile_size_m,
+            episode_length_s: config.env.sim.episode_length_s,
+            max_episode_steps: config.env.max_episode_steps(),
+            tracking_lin_vel_max_per_step: config.env.rewards.tracking_lin_vel * config.env.policy_dt(),
+        };
+        let commands = &config.env.commands;
+        let mut curriculum = CurriculumState {
+            terrain_levels: envs.terrain_levels(),
+            lin_vel_x: commands.lin_vel_x,
+            lin_vel_y: commands.lin_vel_y,
+            ang_vel_yaw: commands.ang_vel_yaw,
+            steps_since_command_update: 0,
+        };
+        let networks = NominalNetworks::new(network_sizes(&config, &envs), config.ppo.initial_std, device);
+        let mut ppo = Ppo::new(config.ppo.clone(), config.him.clone(), &networks);
+        let (mut samples, mut wall_time_s) = (0, 0.0);
+        let mut worker = RolloutWorker::new(envs, config.seed);
+        if let Some(checkpoint) = checkpoint {
+            weights::restore(&networks, &mut ppo, &checkpoint.tensors)?;
+            ppo.learning_rate = checkpoint.meta.learning_rate;
+            ppo.policy_optimiser.steps = checkpoint.meta.policy_adam_steps;
+            ppo.estimator_optimiser.steps = checkpoint.meta.estimator_adam_steps;
+            curriculum = checkpoint.meta.curriculum.clone();
+            samples = checkpoint.meta.samples;
+            wall_time_s = checkpoint.meta.wall_time_s;
+            Self::apply_curriculum(&mut worker.envs, &curriculum)?;
+        }
+        Ok(Self { config, networks, ppo, worker, curriculum, iteration, samples, wall_time_s, columns, context })
+    }
+
+    fn apply_curriculum(envs: &mut VecEnv, curriculum: &CurriculumState) -> Result<()> {
+        envs.set_command_ranges(curriculum.lin_vel_x, curriculum.lin_vel_y, curriculum.ang_vel_yaw)?;
+        envs.set_terrain_levels(&curriculum.terrain_levels)?;
+        envs.reset_all();
+        Ok(())
+    }
+
+    /// Rebuilds and resets every env as a resume does (so a straight run can match a resumed one).
+    pub fn reset_envs(&mut self) -> Result<()> {
+        let env_config = EnvConfig { seed: env_seed(&self.config, self.iteration), ..self.config.env.clone() };
+        let pool_threads = if self.config.threads == 0 {
+            std::thread::available_parallelism().map_or(1, |count| count.get())
+        } else {
+            self.config.threads
+        };
+        self.worker.envs = VecEnv::new(env_config, pool_threads)?;
+        Self::apply_curriculum(&mut self.worker.envs, &self.curriculum)
+    }
+
+    /// The policy actors run, built from the current weights.
+    pub fn export_policy(&self) -> Result<NominalPolicy> {
+        Ok(NominalPolicy::from_tensors(self.networks.sizes.policy.clone(), &self.networks.policy_tensors())?)
+    }
+
+    /// Runs `iterations` iterations, calling `progress` after each.
+    pub fn learn(&mut self, iterations: usize, mut progress: impl FnMut(&IterationLog)) -> Result<()> {
+        for _ in 0..iterations {
+            let log = self.iterate()?;
+            progress(&log);
+        }
+        Ok(())
+    }
+
+    /// One iteration: broadcast, collect, compute returns, update, curricula, log, checkpoint.
+    pub fn iterate(&mut self) -> Result<IterationLog> {
+        let started = Instant::now();
+        let seed = self.config.seed ^ ((self.iteration as u64 + 1) << 24);
+        let policy = self.export_policy()?;
+        self.worker.reseed(seed);
+        let rollout = self.worker.collect(&policy, self.config.ppo.steps_per_env, false)?;
+        let collect_s = started.elapsed().as_secs_f64();
+        let batch = self.compute_returns(&rollout);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xb47c4);
+        let update = self.ppo.update(&self.networks, &batch, self.columns, &mut rng);
+        self.update_curricula(&rollout.reports, (rollout.steps * rollout.envs) as u64, &mut rng)?;
+        self.iteration += 1;
+        self.samples += (rollout.steps * rollout.envs) as u64;
+        let elapsed = started.elapsed().as_secs_f64();
+        self.wall_time_s += elapsed;
+        let log = self.summarise(&rollout, update, collect_s, elapsed);
+        if self.iteration % self.config.checkpoint_every == 0 {
+            self.save_checkpoint()?;
+        }
+        Ok(log)
+    }
+
+    fn compute_returns(&self, rollout: &Rollout) -> Batch {
+        let device = self.networks.vs.device();
+        let count = (rollout.steps * rollout.envs) as i64;
+        let critic_size = self.networks.sizes.critic_input as i64;
+        let to_tensor = |values: &[f32], columns: i64| Tensor::from_slice(values).view([-1, columns]).to_device(device);
+        let critic = to_tensor(&rollout.critic, critic_size);
+        let next_critic = to_tensor(&rollout.next_critic, critic_size);
+        let values_of = |observations: &Tensor| -> Vec<f32> {
+            tch::no_grad(|| {
+                Vec::<f32>::try_from(self.networks.value(observations).to_device(Device::Cpu)).expect("float values")
+            })
+        };
+        let values = values_of(&critic);
+        let last_values = values_of(&to_tensor(&rollout.last_critic, critic_size));
+        let timeout_values = values_of(&next_critic);
+        let (mut advantages, returns) = returns::gae(
+            &rollout.rewards,
+            &values,
+            &rollout.dones,
+            &rollout.time_outs,
+            &timeout_values,
+            &last_values,
+            rollout.steps,
+            rollout.envs,
+            self.config.ppo.gamma,
+            self.config.ppo.lambda,
+        );
+        returns::normalise(&mut advantages);
+        let history_size = self.networks.sizes.policy.history_size as i64;
+        Batch {
+            histories: to_tensor(&rollout.histories, history_size),
+            critic,
+            next_critic,
+            actions: to_tensor(&rollout.actions, 12),
+            old_log_probs: Tensor::from_slice(&rollout.log_probs).to_device(device),
+            old_means: to_tensor(&rollout.means, 12),
+            old_std: Tensor::from_slice(&rollout.std).to_device(device),
+            advantages: Tensor::from_slice(&advantages).to_device(device),
+            returns: Tensor::from_slice(&returns).to_device(device),
+            values: Tensor::from_slice(&values).to_device(device),
+        }
+        .checked(count)
+    }
+
+    fn update_curricula(&mut self, reports: &[EpisodeReport], env_steps: u64, rng: &mut ChaCha8Rng) -> Result<()> {
+        let grid = self.config.env.terrain.kind == thermoloco_envs::terrain::TerrainKind::Grid;
+        let mut rules = self.config.curriculum.clone();
+        rules.terrain &= grid;
+        self.curriculum.update(&rules, &self.context, reports, env_steps, rng);
+        let envs = &mut self.worker.envs;
+        envs.set_terrain_levels(&self.curriculum.terrain_levels)?;
+        envs.set_command_ranges(self.curriculum.lin_vel_x, self.curriculum.lin_vel_y, self.curriculum.ang_vel_yaw)?;
+        Ok(())
+    }
+
+    fn summarise(&self, rollout: &Rollout, update: UpdateStats, collect_s: f64, elapsed: f64) -> IterationLog {
+        let reports = &rollout.reports;
+        let mean = |values: Vec<f32>| (!values.is_empty()).then(|| values.iter().sum::<f32>() / values.len() as f32);
+        IterationLog {
+            iteration: self.iteration,
+            samples: self.samples,
+            wall_time_s: self.wall_time_s,
+            samples_per_s: (rollout.steps * rollout.envs) as f64 / elapsed,
+            collect_s,
+            learn_s: elapsed - collect_s,
+            mean_reward: rollout.rewards.iter().sum::<f32>() / rollout.rewards.len().max(1) as f32,
+            episodes: reports.len(),
+            mean_episode_return: mean(reports.iter().map(|report| report.return_sum).collect()),
+            mean_episode_length: mean(reports.iter().map(|report| report.length_steps as f32).collect()),
+            track_lin_frac: track_lin_frac(reports, &self.context),
+            mean_terrain_level: self.curriculum.mean_level(),
+            lin_vel_x: self.curriculum.lin_vel_x,
+            update,
+        }
+    }
+
+    /// Writes a checkpoint of the current state.
+    pub fn save_checkpoint(&self) -> Result<std::path::PathBuf> {
+        let meta = CheckpointMeta {
+            format: 1,
+            stage: self.config.env.stage.name().into(),
+            iteration: self.iteration,
+            samples: self.samples,
+            wall_time_s: self.wall_time_s,
+            config: self.config.clone(),
+            curriculum: self.curriculum.clone(),
+            learning_rate: self.ppo.learning_rate,
+            policy_adam_steps: self.ppo.policy_optimiser.steps,
+            estimator_adam_steps: self.ppo.estimator_optimiser.steps,
+            weights_sha256: String::new(),
+        };
+        let tensors = weights::collect(&self.networks, &self.ppo);
+        checkpoint::save(&self.config.run_dir, meta, &tensors, self.config.keep_checkpoints)
+    }
+}
+
+impl Batch {
+    fn checked(self, count: i64) -> Self {
+        debug_assert_eq!(self.actions.size()[0], count);
+        debug_assert_eq!(self.histories.size()[0], count);
+        self
+    }
+}

@@ -1,0 +1,62 @@
+//! Moving network parameters and optimiser moments between tch and checkpoint tensors.
+
+use std::collections::BTreeMap;
+
+use tch::Tensor;
+use thermoloco_actor::Tensor as PlainTensor;
+
+use crate::error::{LearnerError, Result};
+use crate::networks::{to_plain, NominalNetworks};
+use crate::ppo::Ppo;
+
+/// Every parameter (`net.<name>`) and Adam moment (`adam.<group>.<m|v>.<name>`).
+pub fn collect(networks: &NominalNetworks, ppo: &Ppo) -> BTreeMap<String, PlainTensor> {
+    let mut tensors = BTreeMap::new();
+    for (name, tensor) in networks.vs.variables() {
+        tensors.insert(format!("net.{name}"), to_plain(&tensor));
+    }
+    for (group, optimiser) in [("policy", &ppo.policy_optimiser), ("estimator", &ppo.estimator_optimiser)] {
+        for (index, name) in optimiser.names.iter().enumerate() {
+            tensors.insert(format!("adam.{group}.m.{name}"), to_plain(&optimiser.first[index]));
+            tensors.insert(format!("adam.{group}.v.{name}"), to_plain(&optimiser.second[index]));
+        }
+    }
+    tensors
+}
+
+fn copy_into(target: &Tensor, source: &PlainTensor, name: &str) -> Result<()> {
+    let shape: Vec<usize> = target.size().iter().map(|value| *value as usize).collect();
+    if shape != source.shape {
+        return Err(LearnerError::Checkpoint {
+            path: name.into(),
+            reason: format!("tensor `{name}` has shape {:?}, the network needs {shape:?}", source.shape),
+        });
+    }
+    let values = Tensor::from_slice(&source.values).view(target.size().as_slice()).to_device(target.device());
+    tch::no_grad(|| {
+        let mut destination = target.shallow_clone();
+        let _ = destination.copy_(&values);
+    });
+    Ok(())
+}
+
+/// Restores parameters and moments from checkpoint tensors; a missing or misshapen tensor is named.
+pub fn restore(networks: &NominalNetworks, ppo: &mut Ppo, tensors: &BTreeMap<String, PlainTensor>) -> Result<()> {
+    let fetch = |name: &str| {
+        tensors.get(name).ok_or_else(|| LearnerError::Checkpoint {
+            path: name.into(),
+            reason: format!("tensor `{name}` is missing"),
+        })
+    };
+    for (name, tensor) in networks.vs.variables() {
+        copy_into(&tensor, fetch(&format!("net.{name}"))?, &name)?;
+    }
+    for (group, optimiser) in [("policy", &mut ppo.policy_optimiser), ("estimator", &mut ppo.estimator_optimiser)] {
+        for index in 0..optimiser.names.len() {
+            let name = optimiser.names[index].clone();
+            copy_into(&optimiser.first[index], fetch(&format!("adam.{group}.m.{name}"))?, &name)?;
+            copy_into(&optimiser.second[index], fetch(&format!("adam.{group}.v.{name}"))?, &name)?;
+        }
+    }
+    Ok(())
+}
