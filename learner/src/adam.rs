@@ -80,3 +80,33 @@ impl Adam {
         });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::{Device, Kind};
+
+    #[test]
+    fn first_steps_match_torch_adam_by_hand() {
+        let parameter = Tensor::from_slice(&[1.0f32, -2.0]).set_requires_grad(true);
+        let mut adam = Adam::new(vec![("p".into(), parameter.shallow_clone())]);
+        // loss = 3 p0 + p1^2 -> grad [3, 2 p1] = [3, -4]
+        for _ in 0..2 {
+            adam.zero_grad();
+            let loss = (&parameter * Tensor::from_slice(&[3.0f32, 0.0])).sum(Kind::Float)
+                + parameter.get(1).pow_tensor_scalar(2);
+            loss.backward();
+            adam.step(0.1);
+        }
+        let values: Vec<f32> = Vec::try_from(parameter.detach().to_device(Device::Cpu)).unwrap();
+        // step 1: both move by lr against the gradient sign: [0.9, -1.9].
+        // step 2 (p0): m = 0.19 * 3 ... constant gradient -> m_hat = 3, v_hat = 9 -> another 0.1: 0.8.
+        assert!((values[0] - 0.8).abs() < 1e-5, "{values:?}");
+        // p1: grads -4 then -3.8: m = 0.1*(-4)*0.9 + 0.1*(-3.8) = -0.74, m_hat = -0.74/0.19;
+        // v = 0.999*0.001*16 + 0.001*14.44 = 0.030424, v_hat = v/0.001999
+        let m_hat = -0.74f64 / 0.19;
+        let v_hat = 0.030424f64 / (1.0 - 0.999f64 * 0.999);
+        let expected = -1.9 - 0.1 * m_hat / (v_hat.sqrt() + 1e-8);
+        assert!((values[1] as f64 - expected).abs() < 1e-4, "{values:?} vs {expected}");
+    }
+}

@@ -14,12 +14,19 @@ pub struct Mlp {
 }
 
 impl Mlp {
-    /// Layers of sizes `sizes` (input first) under `path`.
+    /// Layers of sizes `sizes` (input first) under `path`, initialised as torch's `nn.Linear`
+    /// (weights and biases U(-1/sqrt(fan_in), 1/sqrt(fan_in)), i.e. kaiming_uniform with a = sqrt(5)),
+    /// which rsl_rl relies on; tch's default (ReLU-gain Kaiming) is sqrt(6) times wider.
     pub fn new(path: nn::Path, sizes: &[usize]) -> Self {
         let layers = sizes
             .windows(2)
             .enumerate()
-            .map(|(index, pair)| nn::linear(&path / index, pair[0] as i64, pair[1] as i64, Default::default()))
+            .map(|(index, pair)| {
+                let bound = 1.0 / (pair[0] as f64).sqrt();
+                let init = nn::Init::Uniform { lo: -bound, up: bound };
+                let config = nn::LinearConfig { ws_init: init, bs_init: Some(init), bias: true };
+                nn::linear(&path / index, pair[0] as i64, pair[1] as i64, config)
+            })
             .collect();
         Self { layers }
     }
