@@ -7,7 +7,7 @@ PYTHON ?= python3
 TORCH_VERSION := 2.11.0
 TORCH_CACHE ?= $(HOME)/.cache/thermoloco/torch-$(TORCH_VERSION)
 
-.PHONY: setup train test test-unit test-slow bench demo fmt clippy
+.PHONY: setup train test test-unit test-slow bench bench-ppo demo fmt clippy
 
 ## libtorch for tch 0.24: torch==2.11.0 from PyPI (the CUDA 13.0 build; CPU by default), installed
 ## once per machine into $(TORCH_CACHE) and reused by every clone.
@@ -48,6 +48,14 @@ $(BENCH_VENV)/bin/python:
 bench: $(if $(MUJOCO_MODEL),$(BENCH_VENV)/bin/python,)
 	$(CARGO) run --release -p thermoloco-envs --bin envs-bench -- --json target/envs-bench.json \
 		$(if $(MUJOCO_MODEL),--mujoco-model $(MUJOCO_MODEL) --python $(BENCH_VENV)/bin/python,)
+
+## The PPO-update benchmark side by side with rsl_rl (installs rsl-rl-lib into target/bench-venv).
+bench-ppo: setup $(BENCH_VENV)/bin/python
+	$(BENCH_VENV)/bin/pip install --quiet --no-deps rsl-rl-lib==5.5.1 tensordict==0.15.7 cloudpickle orjson \
+		packaging importlib_metadata zipp pyvers GitPython gitdb smmap
+	$(BENCH_VENV)/bin/pip install --quiet tensorboard
+	$(CARGO) run --release -p thermoloco-learner --bin thermoloco -- bench ppo --json target/bench-ppo.json \
+		--compare-rsl-rl --python $(BENCH_VENV)/bin/python
 
 fmt:
 	$(CARGO) fmt --all

@@ -3,6 +3,7 @@
 //! from a `thermoloco_actor::RolloutWorker` (in-process today).
 
 pub mod adam;
+pub mod bench;
 pub mod checkpoint;
 pub mod config;
 pub mod curriculum;

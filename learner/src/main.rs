@@ -24,6 +24,66 @@ enum Command {
         #[command(subcommand)]
         command: ConfigCommand,
     },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// Samples/s of one full PPO update at 512 x 24 and 4096 x 24 (and the estimator's own cost).
+    Ppo {
+        /// Where to write the JSON report.
+        #[arg(long)]
+        json: PathBuf,
+        /// Env counts (batch = envs x steps per env).
+        #[arg(long, value_delimiter = ',', default_value = "512,4096")]
+        envs: Vec<usize>,
+        /// Torch threads.
+        #[arg(long, default_value_t = 2)]
+        threads: i32,
+        /// Also time rsl_rl's PPO (PyPI rsl-rl-lib, CPU torch) on the same networks and batch.
+        #[arg(long)]
+        compare_rsl_rl: bool,
+        /// Python with rsl-rl-lib and tensordict (torch comes from the libtorch wheel's site folder).
+        #[arg(long, default_value = "python3")]
+        python: String,
+    },
+}
+
+const RSL_RL_SCRIPT: &str = include_str!("../bench/rsl_rl_ppo.py");
+
+/// Times rsl_rl's update for `envs` envs; returns its samples/s.
+fn rsl_rl_samples_per_s(python: &str, envs: usize, threads: i32) -> anyhow::Result<f64> {
+    let script = std::env::temp_dir().join(format!("thermoloco-rsl-rl-{}.py", std::process::id()));
+    std::fs::write(&script, RSL_RL_SCRIPT)?;
+    // The torch wheel `make setup` installed lives in the folder above .libtorch (found from the
+    // working directory upwards), unless THERMOLOCO_TORCH_SITE names it.
+    let site = std::env::var_os("THERMOLOCO_TORCH_SITE").map(PathBuf::from).or_else(|| {
+        let start = std::env::current_dir().ok()?;
+        start
+            .ancestors()
+            .map(|dir| dir.join(".libtorch"))
+            .find(|link| link.exists())
+            .and_then(|link| link.canonicalize().ok())
+            .map(|torch| torch.join(".."))
+    });
+    let site = site.context("cannot find the torch wheel: run `make setup` or set THERMOLOCO_TORCH_SITE")?;
+    let output = std::process::Command::new(python)
+        .arg(&script)
+        .args(["--envs", &envs.to_string(), "--threads", &threads.to_string()])
+        .env("PYTHONPATH", site)
+        .output()
+        .context("cannot start python for the rsl_rl side")?;
+    if !output.status.success() {
+        bail!("rsl_rl benchmark failed: {}", String::from_utf8_lossy(&output.stderr));
+    }
+    let text = String::from_utf8_lossy(&output.stdout);
+    let line = text.lines().last().unwrap_or_default();
+    let value: serde_json::Value = serde_json::from_str(line).context("rsl_rl benchmark printed no JSON")?;
+    value["samples_per_s"].as_f64().context("no samples_per_s from rsl_rl")
 }
 
 #[derive(Parser, Debug)]
@@ -141,6 +201,36 @@ fn config_check(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn bench_ppo(json: &std::path::Path, envs: &[usize], threads: i32, rsl_rl_python: Option<&str>) -> anyhow::Result<()> {
+    tch::set_num_threads(threads);
+    let config = TrainConfig::laptop();
+    let (rows, peak) = thermoloco_learner::bench::run(&config, envs);
+    let mut report_rows = Vec::new();
+    for (row, envs) in rows.iter().zip(envs) {
+        println!(
+            "batch {:>6}: {:>8.0} samples/s ({:.2} s per update, estimator +{:.2} s), {:.1} % of sgemm peak",
+            row.batch,
+            row.samples_per_s,
+            row.update_seconds,
+            row.estimator_seconds,
+            100.0 * row.fraction_of_sgemm_peak
+        );
+        let mut value = serde_json::to_value(row)?;
+        if let Some(python) = rsl_rl_python {
+            let reference = rsl_rl_samples_per_s(python, *envs, threads)?;
+            println!("           rsl_rl: {reference:>8.0} samples/s -> ratio {:.3}", row.samples_per_s / reference);
+            value["rsl_rl_samples_per_s"] = serde_json::json!(reference);
+            value["ratio_vs_rsl_rl"] = serde_json::json!(row.samples_per_s / reference);
+        }
+        report_rows.push(value);
+    }
+    let report = serde_json::json!({ "threads": threads, "sgemm_peak_gflops": peak, "rows": report_rows });
+    let text = serde_json::to_string_pretty(&report)?;
+    std::fs::write(json, &text).with_context(|| format!("cannot write {}", json.display()))?;
+    println!("{text}");
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
@@ -150,5 +240,8 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Train(args) => train(args),
         Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(&preset, &config),
+        Command::Bench { command: BenchCommand::Ppo { json, envs, threads, compare_rsl_rl, python } } => {
+            bench_ppo(&json, &envs, threads, compare_rsl_rl.then_some(python.as_str()))
+        }
     }
 }
