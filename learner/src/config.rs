@@ -176,10 +176,10 @@ impl TrainConfig {
     /// Checks every field; names the first at fault.
     pub fn validate(&self) -> Result<()> {
         self.env.validate()?;
-        if self.env.stage != Stage::Nominal {
+        if self.env.stage == Stage::Residual {
             return Err(invalid(
                 "env.stage",
-                "this learner trains the nominal stage; residual and MTP are not implemented yet",
+                "the residual stage is not implemented in this learner yet (nominal and mtp are)",
             ));
         }
         let ppo = &self.ppo;

@@ -94,9 +94,15 @@ struct TrainArgs {
     /// TOML config (replaces the preset).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Stage to train: nominal (residual, mtp and all are not implemented yet).
+    /// Stage to train: nominal or mtp (residual and all are not implemented yet).
     #[arg(long, default_value = "nominal")]
     stage: String,
+    /// MTP fine-tuning: R_th added, on the paper's nearly flat terrain, no terrain curriculum.
+    #[arg(long)]
+    mtp_finetune: bool,
+    /// Initialise the networks from this checkpoint folder (fresh optimiser, curriculum and counters).
+    #[arg(long)]
+    init_from: Option<PathBuf>,
     /// Stop after this many iterations (default: the stage's sample budget).
     #[arg(long)]
     iterations: Option<usize>,
@@ -138,10 +144,20 @@ fn load_config(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<TrainConf
 }
 
 fn train(args: TrainArgs) -> anyhow::Result<()> {
-    if args.stage != "nominal" {
-        bail!("stage `{}` is not implemented yet: this build trains the nominal stage only", args.stage);
-    }
     let mut config = load_config(&args.preset, &args.config)?;
+    config.env.stage = match args.stage.as_str() {
+        "nominal" => thermoloco_envs::Stage::Nominal,
+        "mtp" => thermoloco_envs::Stage::Mtp,
+        other => bail!("stage `{other}` is not implemented yet: this build trains `nominal` and `mtp`"),
+    };
+    if args.mtp_finetune {
+        if config.env.stage != thermoloco_envs::Stage::Mtp {
+            bail!("--mtp-finetune needs --stage mtp");
+        }
+        config.env.thermal.reward_in_mtp = true;
+        config.env.terrain.kind = thermoloco_envs::terrain::TerrainKind::NearlyFlat;
+        config.curriculum.terrain = false;
+    }
     if let Some(run_dir) = args.run_dir {
         config.run_dir = run_dir;
     }
@@ -157,10 +173,17 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         println!("resuming from {} (iteration {})", found.path.display(), found.meta.iteration);
     }
     let total = args.iterations.unwrap_or_else(|| config.nominal_iterations());
+    let resuming = resume.is_some();
     let mut runner = Runner::new(config, resume)?;
+    if let (Some(path), false) = (&args.init_from, resuming) {
+        let source = checkpoint::load(path)?;
+        thermoloco_learner::weights::restore_networks(&runner.networks, &source.tensors)?;
+        println!("initialised the networks from {} (iteration {})", path.display(), source.meta.iteration);
+    }
     let remaining = total.saturating_sub(runner.iteration);
     println!(
-        "training nominal stage: {} envs x {} steps = {} samples/iteration, {} iterations to go, run folder {}",
+        "training {} stage: {} envs x {} steps = {} samples/iteration, {} iterations to go, run folder {}",
+        runner.config.env.stage.name(),
         runner.config.env.num_envs,
         runner.config.ppo.steps_per_env,
         runner.config.samples_per_iteration(),
@@ -173,9 +196,9 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     runner.learn(remaining, |log| {
         let frac = log.track_lin_frac.map_or("-".to_string(), |value| format!("{value:.3}"));
         println!(
-            "it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | lr {:.2e}",
+            "it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | std {:.2} | lr {:.2e}",
             log.iteration, log.samples, log.wall_time_s, log.samples_per_s, log.collect_s, log.learn_s, log.mean_reward,
-            log.episodes, frac, log.mean_terrain_level, log.lin_vel_x, log.update.learning_rate
+            log.episodes, frac, log.mean_terrain_level, log.lin_vel_x, log.action_std, log.update.learning_rate
         );
         if let Ok(line) = serde_json::to_string(log) {
             let _ = writeln!(metrics, "{line}");

@@ -48,6 +48,8 @@ pub struct IterationLog {
     pub mean_terrain_level: f32,
     /// vx command range.
     pub lin_vel_x: [f32; 2],
+    /// Mean action std.
+    pub action_std: f32,
     /// Losses.
     pub update: UpdateStats,
 }
@@ -93,7 +95,8 @@ fn network_sizes(config: &TrainConfig, envs: &VecEnv) -> NetworkSizes {
         },
         critic_input: layout.critic_size,
         critic_hidden: config.networks.critic_hidden.clone(),
-        target_input: layout.frame_size - 3 + 3,
+        // The next frame without its 3 commands, plus the 3 base-velocity values.
+        target_input: layout.frame_size,
         prototypes: config.him.prototypes,
     }
 }
@@ -283,6 +286,7 @@ impl Runner {
             track_lin_frac: track_lin_frac(reports, &self.context),
             mean_terrain_level: self.curriculum.mean_level(),
             lin_vel_x: self.curriculum.lin_vel_x,
+            action_std: rollout.std.iter().sum::<f32>() / rollout.std.len().max(1) as f32,
             update,
         }
     }

@@ -40,17 +40,24 @@ fn copy_into(target: &Tensor, source: &PlainTensor, name: &str) -> Result<()> {
     Ok(())
 }
 
+fn fetch<'a>(tensors: &'a BTreeMap<String, PlainTensor>, name: &str) -> Result<&'a PlainTensor> {
+    tensors
+        .get(name)
+        .ok_or_else(|| LearnerError::Checkpoint { path: name.into(), reason: format!("tensor `{name}` is missing") })
+}
+
+/// Restores the network parameters only (a new run initialised from another run's weights).
+pub fn restore_networks(networks: &NominalNetworks, tensors: &BTreeMap<String, PlainTensor>) -> Result<()> {
+    for (name, tensor) in networks.vs.variables() {
+        copy_into(&tensor, fetch(tensors, &format!("net.{name}"))?, &name)?;
+    }
+    Ok(())
+}
+
 /// Restores parameters and moments from checkpoint tensors; a missing or misshapen tensor is named.
 pub fn restore(networks: &NominalNetworks, ppo: &mut Ppo, tensors: &BTreeMap<String, PlainTensor>) -> Result<()> {
-    let fetch = |name: &str| {
-        tensors.get(name).ok_or_else(|| LearnerError::Checkpoint {
-            path: name.into(),
-            reason: format!("tensor `{name}` is missing"),
-        })
-    };
-    for (name, tensor) in networks.vs.variables() {
-        copy_into(&tensor, fetch(&format!("net.{name}"))?, &name)?;
-    }
+    let fetch = |name: &str| fetch(tensors, name);
+    restore_networks(networks, tensors)?;
     for (group, optimiser) in [("policy", &mut ppo.policy_optimiser), ("estimator", &mut ppo.estimator_optimiser)] {
         for index in 0..optimiser.names.len() {
             let name = optimiser.names[index].clone();
