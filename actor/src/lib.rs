@@ -8,5 +8,5 @@ pub mod rollout;
 
 pub use error::{ActorError, Result};
 pub use mlp::{Mlp, NamedTensors, Tensor};
-pub use policy::{NominalPolicy, PolicyShape};
+pub use policy::{NominalPolicy, PolicyShape, ResidualOutput, ResidualPolicy};
 pub use rollout::{Rollout, RolloutWorker};

@@ -112,3 +112,63 @@ pub fn gaussian_log_prob(action: &[f32], mean: &[f32], std: &[f32]) -> f32 {
         .map(|((a, m), s)| -((a - m) * (a - m)) / (2.0 * s * s) - s.ln() - half_log_two_pi)
         .sum()
 }
+
+/// Stage 2: the frozen nominal policy acting with its mean, plus the residual policy on eq. 5's
+/// observation (whose latent block the frozen encoder fills). Tensor names: `residual.{k}.weight|bias`
+/// (73 -> hidden -> 12) and `residual_std` [12].
+#[derive(Debug, Clone)]
+pub struct ResidualPolicy {
+    /// The frozen nominal policy.
+    pub nominal: NominalPolicy,
+    actor: Mlp,
+    /// Residual action std, shape [12].
+    pub std: Vec<f32>,
+    /// Offset of the latent block in the residual observation (45).
+    pub latent_offset: usize,
+}
+
+/// Outputs of the residual forward pass for a batch.
+#[derive(Debug, Clone)]
+pub struct ResidualOutput {
+    /// Nominal actions (the frozen policy's means), shape [N, 12].
+    pub nominal: Vec<f32>,
+    /// Residual observations with the latent filled in, shape [N, 73].
+    pub inputs: Vec<f32>,
+    /// Residual action means, shape [N, 12].
+    pub mean: Vec<f32>,
+}
+
+impl ResidualPolicy {
+    /// Builds the residual policy on top of `nominal` from named tensors.
+    pub fn from_tensors(
+        nominal: NominalPolicy,
+        input_size: usize,
+        latent_offset: usize,
+        hidden: &[usize],
+        tensors: &NamedTensors,
+    ) -> Result<Self> {
+        let mut sizes = vec![input_size];
+        sizes.extend(hidden);
+        sizes.push(NUM_JOINTS);
+        let actor = Mlp::from_tensors(tensors, "residual", &sizes)?;
+        let std = fetch(tensors, "residual_std", &[NUM_JOINTS])?;
+        Ok(Self { nominal, actor, std, latent_offset })
+    }
+
+    /// Fills the latent block of `observations` [N, 73] (in place) from `latent` [N, 16].
+    pub fn fill_latent(&self, observations: &mut [f32], latent: &[f32], width: usize) {
+        for (row, z) in observations.chunks_exact_mut(width).zip(latent.chunks_exact(LATENT_SIZE)) {
+            row[self.latent_offset..self.latent_offset + LATENT_SIZE].copy_from_slice(z);
+        }
+    }
+
+    /// Nominal means from the histories, then the residual means on the completed observations.
+    pub fn forward(&self, histories: &[f32], observations: &[f32], batch: usize) -> ResidualOutput {
+        let nominal = self.nominal.forward(histories, batch);
+        let width = self.actor.inputs();
+        let mut inputs = observations.to_vec();
+        self.fill_latent(&mut inputs, &nominal.latent, width);
+        let mean = self.actor.forward(&inputs, batch);
+        ResidualOutput { nominal: nominal.mean, inputs, mean }
+    }
+}

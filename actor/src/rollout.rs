@@ -7,7 +7,7 @@ use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_envs::{EpisodeReport, VecEnv};
 
 use crate::error::Result;
-use crate::policy::{gaussian_log_prob, NominalPolicy};
+use crate::policy::{gaussian_log_prob, NominalPolicy, ResidualPolicy};
 
 /// One rollout of `steps` policy steps of `envs` envs, time-major ([T, N, ...]) flat buffers.
 #[derive(Debug, Clone, Default)]
@@ -16,13 +16,14 @@ pub struct Rollout {
     pub steps: usize,
     /// Envs.
     pub envs: usize,
-    /// Encoder histories before each step, shape [T, N, history].
+    /// Actor inputs before each step, shape [T, N, input]: encoder histories in the nominal and MTP
+    /// stages, residual observations (latent filled) in stage 2.
     pub histories: Vec<f32>,
-    /// Critic observations before each step, shape [T, N, critic].
+    /// Critic observations before each step (latent filled in stage 2), shape [T, N, critic].
     pub critic: Vec<f32>,
     /// Critic observations after each step (the terminal one where the episode ended), shape [T, N, critic].
     pub next_critic: Vec<f32>,
-    /// Sampled raw actions, shape [T, N, 12].
+    /// Sampled raw actions (residual actions in stage 2), shape [T, N, 12].
     pub actions: Vec<f32>,
     /// Action means, shape [T, N, 12].
     pub means: Vec<f32>,
@@ -98,6 +99,62 @@ impl RolloutWorker {
             rollout.reports.extend(self.envs.drain_reports());
         }
         rollout.last_critic = self.envs.buffers().critic.clone();
+        Ok(rollout)
+    }
+}
+
+impl RolloutWorker {
+    /// Stage 2: the frozen nominal acts with its mean, the residual policy samples its correction.
+    pub fn collect_residual(&mut self, policy: &ResidualPolicy, steps: usize, deterministic: bool) -> Result<Rollout> {
+        let count = self.envs.num_envs();
+        let layout = self.envs.layout().clone();
+        let (critic_latent, _) = layout.critic_block("latent").expect("the residual critic has a latent block");
+        let mut rollout = Rollout { steps, envs: count, std: policy.std.clone(), ..Rollout::default() };
+        let critic_size = layout.critic_size;
+        let fill_critic = |critic: &[f32], latent: &[f32]| -> Vec<f32> {
+            let mut filled = critic.to_vec();
+            for (row, z) in filled.chunks_exact_mut(critic_size).zip(latent.chunks_exact(16)) {
+                row[critic_latent..critic_latent + 16].copy_from_slice(z);
+            }
+            filled
+        };
+        for _ in 0..steps {
+            let buffers = self.envs.buffers();
+            let output = policy.forward(&buffers.histories, &buffers.residual, count);
+            let latent = policy.nominal.encode(&buffers.histories, count).1;
+            rollout.histories.extend_from_slice(&output.inputs);
+            rollout.critic.extend(fill_critic(&buffers.critic, &latent));
+            let mut actions = output.mean.clone();
+            if !deterministic {
+                for (index, action) in actions.iter_mut().enumerate() {
+                    let noise: f32 = StandardNormal.sample(&mut self.rng);
+                    *action += policy.std[index % NUM_JOINTS] * noise;
+                }
+            }
+            for env in 0..count {
+                let range = env * NUM_JOINTS..(env + 1) * NUM_JOINTS;
+                rollout.log_probs.push(gaussian_log_prob(&actions[range.clone()], &output.mean[range], &policy.std));
+            }
+            let buffers = self.envs.step(&output.nominal, Some(&actions))?;
+            rollout.rewards.extend_from_slice(&buffers.rewards);
+            rollout.dones.extend_from_slice(&buffers.dones);
+            rollout.time_outs.extend_from_slice(&buffers.time_outs);
+            // Next and terminal critic inputs get the latent of the new histories (after a reset:
+            // the first frame's), the same rule the learner uses when it rebuilds them.
+            let next_latent = policy.nominal.encode(&buffers.histories, count).1;
+            let mut next = Vec::with_capacity(count * critic_size);
+            for env in 0..count {
+                let source = if buffers.dones[env] == 1 { &buffers.terminal_critic } else { &buffers.critic };
+                next.extend_from_slice(&source[env * critic_size..(env + 1) * critic_size]);
+            }
+            rollout.next_critic.extend(fill_critic(&next, &next_latent));
+            rollout.actions.extend_from_slice(&actions);
+            rollout.means.extend_from_slice(&output.mean);
+            rollout.reports.extend(self.envs.drain_reports());
+        }
+        let buffers = self.envs.buffers();
+        let latent = policy.nominal.encode(&buffers.histories, count).1;
+        rollout.last_critic = fill_critic(&buffers.critic, &latent);
         Ok(rollout)
     }
 }

@@ -50,17 +50,42 @@ impl Default for CurriculumConfig {
     }
 }
 
+/// The residual stage (paper III-C): residual policy on the frozen nominal.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct ResidualConfig {
+    /// Checkpoint folder of the trained nominal policy (frozen; acts with its mean).
+    pub nominal_checkpoint: Option<PathBuf>,
+    /// Initial residual std (0.15: small, so that training starts from the nominal behaviour; with
+    /// action scale 0.25 it perturbs joint targets by about 0.04 rad).
+    pub initial_std: f64,
+    /// Residual actor hidden sizes ([512, 256, 128]).
+    pub actor_hidden: Vec<usize>,
+    /// Envs in the residual stage, if different from `env.num_envs` (paper: 16384).
+    pub num_envs: Option<usize>,
+}
+
+impl Default for ResidualConfig {
+    fn default() -> Self {
+        Self { nominal_checkpoint: None, initial_std: 0.15, actor_hidden: vec![512, 256, 128], num_envs: None }
+    }
+}
+
 /// Sample budgets of the stages; iterations follow from envs x steps per env.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct BudgetConfig {
     /// Nominal stage samples (paper: 6000 iterations x 4096 envs x 24 steps).
     pub nominal_samples: u64,
+    /// Residual stage samples.
+    pub residual_samples: u64,
+    /// MTP stage samples (paper: 6000 iterations on the terrain curriculum, then the fine-tuning).
+    pub mtp_samples: u64,
 }
 
 impl Default for BudgetConfig {
     fn default() -> Self {
-        Self { nominal_samples: 50_000_000 }
+        Self { nominal_samples: 50_000_000, residual_samples: 20_000_000, mtp_samples: 50_000_000 }
     }
 }
 
@@ -92,6 +117,8 @@ pub struct TrainConfig {
     pub curriculum: CurriculumConfig,
     /// Stage budgets.
     pub budget: BudgetConfig,
+    /// Residual stage settings.
+    pub residual: ResidualConfig,
 }
 
 impl Default for TrainConfig {
@@ -118,6 +145,7 @@ impl TrainConfig {
             him: HimConfig::default(),
             curriculum: CurriculumConfig::default(),
             budget: BudgetConfig::default(),
+            residual: ResidualConfig::default(),
         }
     }
 
@@ -127,6 +155,9 @@ impl TrainConfig {
         config.run_dir = PathBuf::from("runs/paper");
         config.env.num_envs = 4096;
         config.budget.nominal_samples = 6000 * 4096 * config.ppo.steps_per_env as u64;
+        config.budget.mtp_samples = config.budget.nominal_samples;
+        config.residual.num_envs = Some(16384);
+        config.budget.residual_samples = 3000 * 16384 * config.ppo.steps_per_env as u64;
         config
     }
 
@@ -141,6 +172,8 @@ impl TrainConfig {
         config.env.terrain.max_initial_level = 2;
         config.ppo.steps_per_env = 8;
         config.budget.nominal_samples = 8 * 8 * 6;
+        config.budget.residual_samples = 8 * 8 * 6;
+        config.budget.mtp_samples = 8 * 8 * 6;
         config.checkpoint_every = 1;
         config
     }
@@ -173,14 +206,23 @@ impl TrainConfig {
         self.budget.nominal_samples.div_ceil(self.samples_per_iteration()) as usize
     }
 
+    /// Iterations of the configured stage (`env.stage`) implied by its sample budget.
+    pub fn stage_iterations(&self) -> usize {
+        let samples = match self.env.stage {
+            Stage::Nominal => self.budget.nominal_samples,
+            Stage::Residual => self.budget.residual_samples,
+            Stage::Mtp => self.budget.mtp_samples,
+        };
+        samples.div_ceil(self.samples_per_iteration()) as usize
+    }
+
     /// Checks every field; names the first at fault.
     pub fn validate(&self) -> Result<()> {
         self.env.validate()?;
-        if self.env.stage == Stage::Residual {
-            return Err(invalid(
-                "env.stage",
-                "the residual stage is not implemented in this learner yet (nominal and mtp are)",
-            ));
+        if self.env.stage == Stage::Residual
+            && !(self.residual.initial_std.is_finite() && self.residual.initial_std > 0.0)
+        {
+            return Err(invalid("residual.initial_std", "must be positive"));
         }
         let ppo = &self.ppo;
         if ppo.steps_per_env == 0 || ppo.epochs == 0 || ppo.minibatches == 0 {

@@ -94,9 +94,12 @@ struct TrainArgs {
     /// TOML config (replaces the preset).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Stage to train: nominal or mtp (residual and all are not implemented yet).
+    /// Stage to train: nominal, residual (needs --nominal) or mtp.
     #[arg(long, default_value = "nominal")]
     stage: String,
+    /// Residual stage: the nominal checkpoint folder to freeze.
+    #[arg(long)]
+    nominal: Option<PathBuf>,
     /// MTP fine-tuning: R_th added, on the paper's nearly flat terrain, no terrain curriculum.
     #[arg(long)]
     mtp_finetune: bool,
@@ -148,8 +151,15 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     config.env.stage = match args.stage.as_str() {
         "nominal" => thermoloco_envs::Stage::Nominal,
         "mtp" => thermoloco_envs::Stage::Mtp,
-        other => bail!("stage `{other}` is not implemented yet: this build trains `nominal` and `mtp`"),
+        "residual" => thermoloco_envs::Stage::Residual,
+        other => bail!("unknown stage `{other}` (nominal, residual, mtp; `all` is not implemented yet)"),
     };
+    if let Some(path) = &args.nominal {
+        config.residual.nominal_checkpoint = Some(path.clone());
+    }
+    if let (thermoloco_envs::Stage::Residual, Some(envs)) = (config.env.stage, config.residual.num_envs) {
+        config.env.num_envs = envs;
+    }
     if args.mtp_finetune {
         if config.env.stage != thermoloco_envs::Stage::Mtp {
             bail!("--mtp-finetune needs --stage mtp");
@@ -172,12 +182,12 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(found) = &resume {
         println!("resuming from {} (iteration {})", found.path.display(), found.meta.iteration);
     }
-    let total = args.iterations.unwrap_or_else(|| config.nominal_iterations());
+    let total = args.iterations.unwrap_or_else(|| config.stage_iterations());
     let resuming = resume.is_some();
     let mut runner = Runner::new(config, resume)?;
     if let (Some(path), false) = (&args.init_from, resuming) {
         let source = checkpoint::load(path)?;
-        thermoloco_learner::weights::restore_networks(&runner.networks, &source.tensors)?;
+        thermoloco_learner::weights::restore_networks(runner.networks.actor_critic(), &source.tensors)?;
         println!("initialised the networks from {} (iteration {})", path.display(), source.meta.iteration);
     }
     let remaining = total.saturating_sub(runner.iteration);
@@ -219,7 +229,20 @@ fn config_check(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<()> {
     let env_bytes = config.env.num_envs * 15_000 + 12_000_000;
     println!("config is valid");
     println!("samples per iteration: {}", config.samples_per_iteration());
-    println!("nominal stage: {} samples = {} iterations", config.budget.nominal_samples, config.nominal_iterations());
+    for stage in [thermoloco_envs::Stage::Nominal, thermoloco_envs::Stage::Residual, thermoloco_envs::Stage::Mtp] {
+        let mut staged = config.clone();
+        staged.env.stage = stage;
+        if let (thermoloco_envs::Stage::Residual, Some(envs)) = (stage, config.residual.num_envs) {
+            staged.env.num_envs = envs;
+        }
+        println!(
+            "{} stage: {} envs, {} samples/iteration, {} iterations",
+            stage.name(),
+            staged.env.num_envs,
+            staged.samples_per_iteration(),
+            staged.stage_iterations()
+        );
+    }
     println!("memory: rollout storage {:.1} MB, envs {:.1} MB", rollout_bytes as f64 / 1e6, env_bytes as f64 / 1e6);
     Ok(())
 }

@@ -160,3 +160,123 @@ pub fn to_plain(tensor: &Tensor) -> PlainTensor {
     let values = Vec::<f32>::try_from(&flat).expect("a float tensor converts to Vec<f32>");
     PlainTensor { shape, values }
 }
+
+/// Sizes of the residual stage's networks.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ResidualSizes {
+    /// Residual observation size (73).
+    pub input: usize,
+    /// Residual actor hidden sizes.
+    pub actor_hidden: Vec<usize>,
+    /// Critic input size (266).
+    pub critic_input: usize,
+    /// Critic hidden sizes.
+    pub critic_hidden: Vec<usize>,
+}
+
+/// Stage 2's trainable networks: residual actor, its critic and std (the nominal is frozen apart).
+pub struct ResidualNetworks {
+    /// All parameters.
+    pub vs: nn::VarStore,
+    /// Residual actor (output layer starts at zero: training starts from the nominal behaviour).
+    pub actor: Mlp,
+    /// Critic.
+    pub critic: Mlp,
+    /// Residual action std, shape [12].
+    pub std: Tensor,
+    /// Sizes.
+    pub sizes: ResidualSizes,
+}
+
+impl ResidualNetworks {
+    /// Fresh residual networks with a zero output layer and std `initial_std`.
+    pub fn new(sizes: ResidualSizes, initial_std: f64, device: Device) -> Self {
+        let vs = nn::VarStore::new(device);
+        let root = vs.root();
+        let mut actor_sizes = vec![sizes.input];
+        actor_sizes.extend(&sizes.actor_hidden);
+        actor_sizes.push(NUM_JOINTS);
+        let actor = Mlp::new(&root / "residual", &actor_sizes);
+        tch::no_grad(|| {
+            let last = actor.last_layer();
+            let _ = last.ws.shallow_clone().zero_();
+            if let Some(bias) = &last.bs {
+                let _ = bias.shallow_clone().zero_();
+            }
+        });
+        let mut critic_sizes = vec![sizes.critic_input];
+        critic_sizes.extend(&sizes.critic_hidden);
+        critic_sizes.push(1);
+        let critic = Mlp::new(&root / "residual_critic", &critic_sizes);
+        let std = root.var("residual_std", &[NUM_JOINTS as i64], nn::Init::Const(initial_std));
+        Self { vs, actor, critic, std, sizes }
+    }
+
+    /// Residual tensors actors need (actor and std).
+    pub fn policy_tensors(&self) -> NamedTensors {
+        self.vs
+            .variables()
+            .into_iter()
+            .filter(|(name, _)| name.starts_with("residual.") || name == "residual_std")
+            .map(|(name, tensor)| (name, to_plain(&tensor)))
+            .collect()
+    }
+}
+
+/// What PPO needs of a set of networks.
+pub trait ActorCritic {
+    /// Action means [B, 12] from actor inputs [B, input].
+    fn action_mean(&self, inputs: &Tensor) -> Tensor;
+    /// Values [B] from critic inputs [B, C].
+    fn value(&self, critic: &Tensor) -> Tensor;
+    /// The action std parameter [12].
+    fn std(&self) -> &Tensor;
+    /// Every trainable variable by name.
+    fn variables(&self) -> std::collections::HashMap<String, Tensor>;
+    /// Whether a variable belongs to the PPO optimiser (the rest is the estimator's).
+    fn is_policy_parameter(&self, name: &str) -> bool;
+    /// The HIM estimator's networks, if these networks train one.
+    fn estimator(&self) -> Option<&NominalNetworks>;
+}
+
+impl ActorCritic for NominalNetworks {
+    fn action_mean(&self, inputs: &Tensor) -> Tensor {
+        NominalNetworks::action_mean(self, inputs)
+    }
+    fn value(&self, critic: &Tensor) -> Tensor {
+        NominalNetworks::value(self, critic)
+    }
+    fn std(&self) -> &Tensor {
+        &self.std
+    }
+    fn variables(&self) -> std::collections::HashMap<String, Tensor> {
+        self.vs.variables()
+    }
+    fn is_policy_parameter(&self, name: &str) -> bool {
+        is_policy_parameter(name)
+    }
+    fn estimator(&self) -> Option<&NominalNetworks> {
+        Some(self)
+    }
+}
+
+impl ActorCritic for ResidualNetworks {
+    fn action_mean(&self, inputs: &Tensor) -> Tensor {
+        self.actor.forward(inputs)
+    }
+    fn value(&self, critic: &Tensor) -> Tensor {
+        self.critic.forward(critic).squeeze_dim(1)
+    }
+    fn std(&self) -> &Tensor {
+        &self.std
+    }
+    fn variables(&self) -> std::collections::HashMap<String, Tensor> {
+        self.vs.variables()
+    }
+    fn is_policy_parameter(&self, _name: &str) -> bool {
+        true
+    }
+    fn estimator(&self) -> Option<&NominalNetworks> {
+        None
+    }
+}

@@ -9,7 +9,7 @@ use tch::{Kind, Tensor};
 
 use crate::adam::Adam;
 use crate::him;
-use crate::networks::{normalise, NominalNetworks};
+use crate::networks::{normalise, ActorCritic, NominalNetworks};
 use crate::returns::adapt_learning_rate;
 
 /// PPO hyper-parameters (rsl_rl / legged_gym defaults, FACTS.md section 2).
@@ -193,9 +193,9 @@ pub struct Ppo {
 
 impl Ppo {
     /// Optimisers over the networks' parameters.
-    pub fn new(config: PpoConfig, him: HimConfig, networks: &NominalNetworks) -> Self {
+    pub fn new(config: PpoConfig, him: HimConfig, networks: &dyn ActorCritic) -> Self {
         let (policy, estimator): (Vec<_>, Vec<_>) =
-            networks.vs.variables().into_iter().partition(|(name, _)| crate::networks::is_policy_parameter(name));
+            networks.variables().into_iter().partition(|(name, _)| networks.is_policy_parameter(name));
         let learning_rate = config.learning_rate;
         Self {
             config,
@@ -209,7 +209,7 @@ impl Ppo {
     /// Epochs x minibatches of PPO and estimator steps on `batch`.
     pub fn update(
         &mut self,
-        networks: &NominalNetworks,
+        networks: &dyn ActorCritic,
         batch: &Batch,
         columns: EstimatorColumns,
         rng: &mut ChaCha8Rng,
@@ -224,8 +224,8 @@ impl Ppo {
             for chunk in order.chunks(minibatch).take(self.config.minibatches) {
                 let index = Tensor::from_slice(chunk).to_device(batch.actions.device());
                 self.policy_step(networks, batch, &index, &mut stats);
-                if self.him.enabled {
-                    self.estimator_step(networks, batch, &index, columns, &mut stats);
+                if let (true, Some(estimator)) = (self.him.enabled, networks.estimator()) {
+                    self.estimator_step(estimator, batch, &index, columns, &mut stats);
                 }
                 count += 1.0;
             }
@@ -244,7 +244,7 @@ impl Ppo {
         stats
     }
 
-    fn policy_step(&mut self, networks: &NominalNetworks, batch: &Batch, index: &Tensor, stats: &mut UpdateStats) {
+    fn policy_step(&mut self, networks: &dyn ActorCritic, batch: &Batch, index: &Tensor, stats: &mut UpdateStats) {
         let config = &self.config;
         let histories = batch.histories.index_select(0, index);
         let actions = batch.actions.index_select(0, index);
@@ -254,7 +254,7 @@ impl Ppo {
         let returns = batch.returns.index_select(0, index);
         let old_values = batch.values.index_select(0, index);
         let means = networks.action_mean(&histories);
-        let std = networks.std.shallow_clone().unsqueeze(0).expand_as(&means);
+        let std = networks.std().shallow_clone().unsqueeze(0).expand_as(&means);
         let log_probs = gaussian_log_prob(&actions, &means, &std);
         let values = networks.value(&batch.critic.index_select(0, index));
         let entropy = (std.log() + 0.5 + 0.5 * (2.0 * std::f64::consts::PI).ln()).sum_dim_intlist(

@@ -7,14 +7,14 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tch::{Device, Tensor};
-use thermoloco_actor::{NominalPolicy, PolicyShape, Rollout, RolloutWorker};
-use thermoloco_envs::{EnvConfig, EpisodeReport, VecEnv};
+use thermoloco_actor::{NamedTensors, NominalPolicy, PolicyShape, ResidualPolicy, Rollout, RolloutWorker};
+use thermoloco_envs::{EnvConfig, EpisodeReport, Stage, VecEnv};
 
 use crate::checkpoint::{self, Checkpoint, CheckpointMeta};
 use crate::config::TrainConfig;
 use crate::curriculum::{track_lin_frac, CurriculumContext, CurriculumState};
 use crate::error::{invalid, Result};
-use crate::networks::{NetworkSizes, NominalNetworks};
+use crate::networks::{ActorCritic, NetworkSizes, NominalNetworks, ResidualNetworks, ResidualSizes};
 use crate::ppo::{Batch, EstimatorColumns, Ppo, UpdateStats};
 use crate::returns;
 use crate::weights;
@@ -54,12 +54,45 @@ pub struct IterationLog {
     pub update: UpdateStats,
 }
 
-/// Learner state of a nominal-stage run.
+/// The trainable networks of a stage.
+pub enum StageNetworks {
+    /// Nominal or MTP: actor-critic with the HIM estimator.
+    Nominal(NominalNetworks),
+    /// Residual: the residual actor-critic on top of a frozen nominal policy.
+    Residual {
+        /// The frozen nominal policy (acts with its mean).
+        frozen: NominalPolicy,
+        /// Its tensors, saved with every residual checkpoint (`frozen.<name>`).
+        frozen_tensors: NamedTensors,
+        /// The residual networks.
+        networks: ResidualNetworks,
+    },
+}
+
+impl StageNetworks {
+    /// The networks PPO trains.
+    pub fn actor_critic(&self) -> &dyn ActorCritic {
+        match self {
+            StageNetworks::Nominal(networks) => networks,
+            StageNetworks::Residual { networks, .. } => networks,
+        }
+    }
+
+    /// The nominal networks (nominal and MTP stages).
+    pub fn nominal(&self) -> Option<&NominalNetworks> {
+        match self {
+            StageNetworks::Nominal(networks) => Some(networks),
+            StageNetworks::Residual { .. } => None,
+        }
+    }
+}
+
+/// Learner state of a run.
 pub struct Runner {
     /// Configuration.
     pub config: TrainConfig,
-    /// Networks.
-    pub networks: NominalNetworks,
+    /// Networks of the stage.
+    pub networks: StageNetworks,
     /// PPO state.
     pub ppo: Ppo,
     /// The in-process rollout source.
@@ -99,6 +132,58 @@ fn network_sizes(config: &TrainConfig, envs: &VecEnv) -> NetworkSizes {
         target_input: layout.frame_size,
         prototypes: config.him.prototypes,
     }
+}
+
+/// The stage's networks: fresh (or restored later), and for stage 2 the frozen nominal from the
+/// checkpoint being resumed (its `frozen.` tensors) or from `residual.nominal_checkpoint`.
+fn build_networks(
+    config: &TrainConfig,
+    envs: &VecEnv,
+    device: Device,
+    resume: Option<&Checkpoint>,
+) -> Result<StageNetworks> {
+    if config.env.stage != Stage::Residual {
+        return Ok(StageNetworks::Nominal(NominalNetworks::new(
+            network_sizes(config, envs),
+            config.ppo.initial_std,
+            device,
+        )));
+    }
+    let frozen_tensors: NamedTensors = match resume {
+        Some(checkpoint) => checkpoint
+            .tensors
+            .iter()
+            .filter_map(|(name, tensor)| name.strip_prefix("frozen.").map(|short| (short.to_string(), tensor.clone())))
+            .collect(),
+        None => {
+            let path = config.residual.nominal_checkpoint.as_ref().ok_or_else(|| {
+                invalid("residual.nominal_checkpoint", "the residual stage needs a nominal checkpoint")
+            })?;
+            let nominal = checkpoint::load(path)?;
+            nominal
+                .tensors
+                .iter()
+                .filter_map(|(name, tensor)| name.strip_prefix("net.").map(|short| (short.to_string(), tensor.clone())))
+                .filter(|(name, _)| name.starts_with("actor.") || name.starts_with("encoder.") || name == "std")
+                .collect()
+        }
+    };
+    let layout = envs.layout();
+    let shape = PolicyShape {
+        frame_size: layout.frame_size,
+        history_size: layout.history_size,
+        encoder_hidden: config.networks.encoder_hidden.clone(),
+        actor_hidden: config.networks.actor_hidden.clone(),
+    };
+    let frozen = NominalPolicy::from_tensors(shape, &frozen_tensors)?;
+    let sizes = ResidualSizes {
+        input: layout.actor_size,
+        actor_hidden: config.residual.actor_hidden.clone(),
+        critic_input: layout.critic_size,
+        critic_hidden: config.networks.critic_hidden.clone(),
+    };
+    let networks = ResidualNetworks::new(sizes, config.residual.initial_std, device);
+    Ok(StageNetworks::Residual { frozen, frozen_tensors, networks })
 }
 
 /// Seed of the envs built at `iteration` (envs are rebuilt and reset at a resume; see README).
@@ -141,12 +226,12 @@ impl Runner {
             ang_vel_yaw: commands.ang_vel_yaw,
             steps_since_command_update: 0,
         };
-        let networks = NominalNetworks::new(network_sizes(&config, &envs), config.ppo.initial_std, device);
-        let mut ppo = Ppo::new(config.ppo.clone(), config.him.clone(), &networks);
+        let networks = build_networks(&config, &envs, device, checkpoint.as_ref())?;
+        let mut ppo = Ppo::new(config.ppo.clone(), config.him.clone(), networks.actor_critic());
         let (mut samples, mut wall_time_s) = (0, 0.0);
         let mut worker = RolloutWorker::new(envs, config.seed);
         if let Some(checkpoint) = checkpoint {
-            weights::restore(&networks, &mut ppo, &checkpoint.tensors)?;
+            weights::restore(networks.actor_critic(), &mut ppo, &checkpoint.tensors)?;
             ppo.learning_rate = checkpoint.meta.learning_rate;
             ppo.policy_optimiser.steps = checkpoint.meta.policy_adam_steps;
             ppo.estimator_optimiser.steps = checkpoint.meta.estimator_adam_steps;
@@ -177,9 +262,35 @@ impl Runner {
         Self::apply_curriculum(&mut self.worker.envs, &self.curriculum)
     }
 
-    /// The policy actors run, built from the current weights.
+    /// The nominal policy actors run, built from the current weights (nominal and MTP stages).
     pub fn export_policy(&self) -> Result<NominalPolicy> {
-        Ok(NominalPolicy::from_tensors(self.networks.sizes.policy.clone(), &self.networks.policy_tensors())?)
+        let networks = self
+            .networks
+            .nominal()
+            .ok_or_else(|| invalid("env.stage", "the residual stage has no trainable nominal policy"))?;
+        Ok(NominalPolicy::from_tensors(networks.sizes.policy.clone(), &networks.policy_tensors())?)
+    }
+
+    fn collect(&mut self) -> Result<Rollout> {
+        let steps = self.config.ppo.steps_per_env;
+        match &self.networks {
+            StageNetworks::Nominal(_) => {
+                let policy = self.export_policy()?;
+                Ok(self.worker.collect(&policy, steps, false)?)
+            }
+            StageNetworks::Residual { frozen, networks, .. } => {
+                let layout = self.worker.envs.layout();
+                let (latent_offset, _) = layout.actor_block("latent").expect("the residual layout has a latent block");
+                let policy = ResidualPolicy::from_tensors(
+                    frozen.clone(),
+                    networks.sizes.input,
+                    latent_offset,
+                    &networks.sizes.actor_hidden,
+                    &networks.policy_tensors(),
+                )?;
+                Ok(self.worker.collect_residual(&policy, steps, false)?)
+            }
+        }
     }
 
     /// Runs `iterations` iterations, calling `progress` after each.
@@ -195,13 +306,12 @@ impl Runner {
     pub fn iterate(&mut self) -> Result<IterationLog> {
         let started = Instant::now();
         let seed = self.config.seed ^ ((self.iteration as u64 + 1) << 24);
-        let policy = self.export_policy()?;
         self.worker.reseed(seed);
-        let rollout = self.worker.collect(&policy, self.config.ppo.steps_per_env, false)?;
+        let rollout = self.collect()?;
         let collect_s = started.elapsed().as_secs_f64();
         let batch = self.compute_returns(&rollout);
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xb47c4);
-        let update = self.ppo.update(&self.networks, &batch, self.columns, &mut rng);
+        let update = self.ppo.update(self.networks.actor_critic(), &batch, self.columns, &mut rng);
         self.update_curricula(&rollout.reports, (rollout.steps * rollout.envs) as u64, &mut rng)?;
         self.iteration += 1;
         self.samples += (rollout.steps * rollout.envs) as u64;
@@ -215,15 +325,16 @@ impl Runner {
     }
 
     fn compute_returns(&self, rollout: &Rollout) -> Batch {
-        let device = self.networks.vs.device();
+        let networks = self.networks.actor_critic();
+        let device = networks.std().device();
         let count = (rollout.steps * rollout.envs) as i64;
-        let critic_size = self.networks.sizes.critic_input as i64;
+        let critic_size = (rollout.critic.len() / count as usize) as i64;
         let to_tensor = |values: &[f32], columns: i64| Tensor::from_slice(values).view([-1, columns]).to_device(device);
         let critic = to_tensor(&rollout.critic, critic_size);
         let next_critic = to_tensor(&rollout.next_critic, critic_size);
         let values_of = |observations: &Tensor| -> Vec<f32> {
             tch::no_grad(|| {
-                Vec::<f32>::try_from(self.networks.value(observations).to_device(Device::Cpu)).expect("float values")
+                Vec::<f32>::try_from(networks.value(observations).to_device(Device::Cpu)).expect("float values")
             })
         };
         let values = values_of(&critic);
@@ -242,7 +353,7 @@ impl Runner {
             self.config.ppo.lambda,
         );
         returns::normalise(&mut advantages);
-        let history_size = self.networks.sizes.policy.history_size as i64;
+        let history_size = (rollout.histories.len() / count as usize) as i64;
         Batch {
             histories: to_tensor(&rollout.histories, history_size),
             critic,
@@ -306,7 +417,12 @@ impl Runner {
             estimator_adam_steps: self.ppo.estimator_optimiser.steps,
             weights_sha256: String::new(),
         };
-        let tensors = weights::collect(&self.networks, &self.ppo);
+        let mut tensors = weights::collect(self.networks.actor_critic(), &self.ppo);
+        if let StageNetworks::Residual { frozen_tensors, .. } = &self.networks {
+            for (name, tensor) in frozen_tensors {
+                tensors.insert(format!("frozen.{name}"), tensor.clone());
+            }
+        }
         checkpoint::save(&self.config.run_dir, meta, &tensors, self.config.keep_checkpoints)
     }
 }

@@ -6,13 +6,13 @@ use tch::Tensor;
 use thermoloco_actor::Tensor as PlainTensor;
 
 use crate::error::{LearnerError, Result};
-use crate::networks::{to_plain, NominalNetworks};
+use crate::networks::{to_plain, ActorCritic};
 use crate::ppo::Ppo;
 
 /// Every parameter (`net.<name>`) and Adam moment (`adam.<group>.<m|v>.<name>`).
-pub fn collect(networks: &NominalNetworks, ppo: &Ppo) -> BTreeMap<String, PlainTensor> {
+pub fn collect(networks: &dyn ActorCritic, ppo: &Ppo) -> BTreeMap<String, PlainTensor> {
     let mut tensors = BTreeMap::new();
-    for (name, tensor) in networks.vs.variables() {
+    for (name, tensor) in networks.variables() {
         tensors.insert(format!("net.{name}"), to_plain(&tensor));
     }
     for (group, optimiser) in [("policy", &ppo.policy_optimiser), ("estimator", &ppo.estimator_optimiser)] {
@@ -47,15 +47,15 @@ fn fetch<'a>(tensors: &'a BTreeMap<String, PlainTensor>, name: &str) -> Result<&
 }
 
 /// Restores the network parameters only (a new run initialised from another run's weights).
-pub fn restore_networks(networks: &NominalNetworks, tensors: &BTreeMap<String, PlainTensor>) -> Result<()> {
-    for (name, tensor) in networks.vs.variables() {
+pub fn restore_networks(networks: &dyn ActorCritic, tensors: &BTreeMap<String, PlainTensor>) -> Result<()> {
+    for (name, tensor) in networks.variables() {
         copy_into(&tensor, fetch(tensors, &format!("net.{name}"))?, &name)?;
     }
     Ok(())
 }
 
 /// Restores parameters and moments from checkpoint tensors; a missing or misshapen tensor is named.
-pub fn restore(networks: &NominalNetworks, ppo: &mut Ppo, tensors: &BTreeMap<String, PlainTensor>) -> Result<()> {
+pub fn restore(networks: &dyn ActorCritic, ppo: &mut Ppo, tensors: &BTreeMap<String, PlainTensor>) -> Result<()> {
     let fetch = |name: &str| fetch(tensors, name);
     restore_networks(networks, tensors)?;
     for (group, optimiser) in [("policy", &mut ppo.policy_optimiser), ("estimator", &mut ppo.estimator_optimiser)] {

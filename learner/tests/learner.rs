@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use tch::nn::Module;
 use tch::{Device, Kind, Tensor};
 use thermoloco_actor::NominalPolicy;
 use thermoloco_learner::networks::NominalNetworks;
@@ -24,7 +25,7 @@ fn smoke(run_dir: PathBuf) -> TrainConfig {
 #[test]
 fn pure_rust_forward_pass_matches_tch() {
     let runner = Runner::new(smoke(scratch("forward")), None).unwrap();
-    let networks: &NominalNetworks = &runner.networks;
+    let networks: &NominalNetworks = runner.networks.nominal().unwrap();
     let policy: NominalPolicy = runner.export_policy().unwrap();
     tch::manual_seed(3);
     let batch = 37;
@@ -46,7 +47,7 @@ fn pure_rust_forward_pass_matches_tch() {
 fn weights_of(runner: &Runner) -> Vec<(String, Vec<f32>)> {
     let mut all: Vec<(String, Vec<f32>)> = runner
         .networks
-        .vs
+        .actor_critic()
         .variables()
         .into_iter()
         .map(|(name, tensor)| (name, Vec::<f32>::try_from(tensor.detach().contiguous().view([-1])).unwrap()))
@@ -94,4 +95,43 @@ fn a_corrupted_checkpoint_is_skipped_for_the_previous_good_one() {
     let found = checkpoint::latest(&run_dir).expect("the previous checkpoint");
     assert_eq!(found.meta.iteration, 1);
     let _ = std::fs::remove_dir_all(run_dir);
+}
+
+#[test]
+fn residual_stage_starts_from_the_nominal_behaviour_and_matches_tch() {
+    use thermoloco_actor::ResidualPolicy;
+    use thermoloco_learner::runner::StageNetworks;
+    let nominal_dir = scratch("nominal-for-residual");
+    let mut nominal = Runner::new(smoke(nominal_dir.clone()), None).unwrap();
+    nominal.learn(1, |_| {}).unwrap();
+    let mut config = smoke(scratch("residual"));
+    config.env.stage = thermoloco_envs::Stage::Residual;
+    config.residual.nominal_checkpoint = Some(checkpoint::folder(&nominal_dir).join("iter_0000001"));
+    let runner = Runner::new(config, None).unwrap();
+    let StageNetworks::Residual { frozen, networks, .. } = &runner.networks else { panic!("not a residual run") };
+    // The frozen policy equals the nominal run's exported policy.
+    let exported = nominal.export_policy().unwrap();
+    let histories = vec![0.3f32; 4 * 270];
+    assert_eq!(frozen.forward(&histories, 4).mean, exported.forward(&histories, 4).mean);
+    // The residual's output layer starts at zero: a_res = 0 before training.
+    let residual =
+        ResidualPolicy::from_tensors(frozen.clone(), 73, 45, &[512, 256, 128], &networks.policy_tensors()).unwrap();
+    let observations = vec![0.5f32; 4 * 73];
+    let output = residual.forward(&histories, &observations, 4);
+    assert!(output.mean.iter().all(|value| *value == 0.0));
+    // The pure-Rust residual forward pass equals tch's once the output layer is non-zero.
+    tch::no_grad(|| {
+        for (_, mut tensor) in networks.vs.variables() {
+            let noise = Tensor::randn(tensor.size(), (Kind::Float, Device::Cpu)) * 0.05;
+            let _ = tensor.g_add_(&noise);
+        }
+    });
+    let residual =
+        ResidualPolicy::from_tensors(frozen.clone(), 73, 45, &[512, 256, 128], &networks.policy_tensors()).unwrap();
+    let output = residual.forward(&histories, &observations, 4);
+    let inputs = Tensor::from_slice(&output.inputs).view([4, 73]);
+    let torch: Vec<f32> = Vec::try_from(tch::no_grad(|| networks.actor.forward(&inputs)).view([-1])).unwrap();
+    let worst = output.mean.iter().zip(&torch).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "residual forward differs by {worst}");
+    let _ = std::fs::remove_dir_all(nominal_dir);
 }
