@@ -37,6 +37,9 @@ pub struct EnvConfig {
     pub termination: TerminationConfig,
     /// Motor thermal model settings.
     pub thermal: ThermalConfig,
+    /// Base height above the tile origin at spawn, m (`None`: the robot file's, 0.42 for the A1,
+    /// which drops the robot a few centimetres as legged_gym does; evaluations spawn standing).
+    pub spawn_height_m: Option<f32>,
 }
 
 impl Default for EnvConfig {
@@ -54,6 +57,7 @@ impl Default for EnvConfig {
             rewards: RewardConfig::default(),
             termination: TerminationConfig::default(),
             thermal: ThermalConfig::default(),
+            spawn_height_m: None,
         }
     }
 }

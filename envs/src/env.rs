@@ -271,7 +271,8 @@ impl Env {
         let origin = shared.terrain.origin(self.level, self.column);
         let offset = randomization.xy_offset_m;
         let (dx, dy) = (sample(&mut self.rng, [-offset, offset]), sample(&mut self.rng, [-offset, offset]));
-        let position = Vector::new(origin[0] + dx, origin[1] + dy, origin[2] + shared.robot.spawn_height);
+        let spawn_height = config.spawn_height_m.unwrap_or(shared.robot.spawn_height);
+        let position = Vector::new(origin[0] + dx, origin[1] + dy, origin[2] + spawn_height);
         let mut q = [0.0; NUM_JOINTS];
         for (joint, value) in q.iter_mut().enumerate() {
             *value = shared.q0[joint] * sample(&mut self.rng, randomization.joint_position_scale);

@@ -8,6 +8,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod curriculum;
 pub mod error;
+pub mod eval;
 pub mod him;
 pub mod networks;
 pub mod ppo;

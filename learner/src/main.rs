@@ -24,10 +24,40 @@ enum Command {
         #[command(subcommand)]
         command: ConfigCommand,
     },
+    /// Evaluations against a trained policy.
+    Eval {
+        #[command(subcommand)]
+        command: EvalCommand,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
         command: BenchCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum EvalCommand {
+    /// The walking check: robots standing on flat ground, commanded forward for 20 s.
+    Walk {
+        /// Checkpoint folder of a nominal (or MTP) policy.
+        #[arg(long)]
+        policy: PathBuf,
+        /// Robots.
+        #[arg(long, default_value_t = 64)]
+        robots: usize,
+        /// Forward command, m/s.
+        #[arg(long, default_value_t = 0.5)]
+        speed: f32,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Terrain: flat, nearly_flat, stairs_course, slope_course.
+        #[arg(long, default_value = "flat")]
+        terrain: String,
+        /// Where to write the JSON report.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
 }
 
@@ -277,6 +307,36 @@ fn bench_ppo(json: &std::path::Path, envs: &[usize], threads: i32, rsl_rl_python
     Ok(())
 }
 
+fn eval_walk(
+    policy: &std::path::Path,
+    robots: usize,
+    speed: f32,
+    seed: u64,
+    terrain: &str,
+    json: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use thermoloco_envs::terrain::TerrainKind;
+    let terrain = match terrain {
+        "flat" => TerrainKind::Flat,
+        "nearly_flat" => TerrainKind::NearlyFlat,
+        "stairs_course" => TerrainKind::StairsCourse,
+        "slope_course" => TerrainKind::SlopeCourse,
+        other => bail!("unknown --terrain `{other}` (flat, nearly_flat, stairs_course, slope_course)"),
+    };
+    if robots == 0 {
+        bail!("--robots must be at least 1");
+    }
+    let (loaded, trained) = thermoloco_learner::eval::load_policy(policy)?;
+    let check = thermoloco_learner::eval::WalkCheck { robots, speed, seed, terrain, ..Default::default() };
+    let report = thermoloco_learner::eval::walk(&loaded, &trained, &check)?;
+    let text = serde_json::to_string_pretty(&report)?;
+    println!("{text}");
+    if let Some(path) = json {
+        std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
@@ -286,6 +346,9 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Train(args) => train(args),
         Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(&preset, &config),
+        Command::Eval { command: EvalCommand::Walk { policy, robots, speed, seed, terrain, json } } => {
+            eval_walk(&policy, robots, speed, seed, &terrain, json.as_deref())
+        }
         Command::Bench { command: BenchCommand::Ppo { json, envs, threads, compare_rsl_rl, python } } => {
             bench_ppo(&json, &envs, threads, compare_rsl_rl.then_some(python.as_str()))
         }

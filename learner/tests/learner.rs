@@ -135,3 +135,19 @@ fn residual_stage_starts_from_the_nominal_behaviour_and_matches_tch() {
     assert!(worst < 1e-5, "residual forward differs by {worst}");
     let _ = std::fs::remove_dir_all(nominal_dir);
 }
+
+#[test]
+fn the_walking_check_fails_an_untrained_policy() {
+    let run_dir = scratch("walk");
+    let mut runner = Runner::new(smoke(run_dir.clone()), None).unwrap();
+    runner.learn(1, |_| {}).unwrap();
+    let (policy, trained) =
+        thermoloco_learner::eval::load_policy(&checkpoint::folder(&run_dir).join("iter_0000001")).unwrap();
+    let check = thermoloco_learner::eval::WalkCheck { robots: 4, duration_s: 4.0, ..Default::default() };
+    let report = thermoloco_learner::eval::walk(&policy, &trained, &check).unwrap();
+    assert!(report.mean_speed_error.is_finite() && (0.0..=1.0).contains(&report.upright_fraction));
+    // A policy that has not learned to walk cannot hold 0.5 m/s.
+    assert!(!report.passed, "{report:?}");
+    assert!(report.mean_speed_error > 0.1, "{report:?}");
+    let _ = std::fs::remove_dir_all(run_dir);
+}

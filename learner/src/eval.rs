@@ -1,0 +1,138 @@
+//! Evaluations against a trained policy: the walking check (issue 5's definition).
+//!
+//! Robots start standing in the default pose on flat ground (spawned at standing height), with no
+//! payload, force, push or other randomisation, commanded `speed` m/s forward for 20 s; the check
+//! passes when the mean forward-speed error after the first 2 s is below 0.1 m/s, the base stays
+//! upright (tilt below 25 degrees) and no robot terminates.
+
+use std::path::Path;
+
+use serde::Serialize;
+use thermoloco_actor::{NominalPolicy, PolicyShape, RolloutWorker};
+use thermoloco_envs::config::{RandomizationConfig, SimConfig};
+use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
+use thermoloco_envs::{EnvConfig, Stage, VecEnv};
+
+use crate::checkpoint;
+use crate::error::{invalid, Result};
+
+/// Settings of the walking check.
+#[derive(Debug, Clone, Serialize)]
+pub struct WalkCheck {
+    /// Robots (each its own seed stream).
+    pub robots: usize,
+    /// Forward command, m/s.
+    pub speed: f32,
+    /// Seed.
+    pub seed: u64,
+    /// Terrain.
+    pub terrain: TerrainKind,
+    /// Walk duration, s.
+    pub duration_s: f32,
+}
+
+impl Default for WalkCheck {
+    fn default() -> Self {
+        Self { robots: 64, speed: 0.5, seed: 0, terrain: TerrainKind::Flat, duration_s: 20.0 }
+    }
+}
+
+/// What `thermoloco eval walk` writes.
+#[derive(Debug, Clone, Serialize)]
+pub struct WalkReport {
+    /// Mean |v_x - command| over robots and steps after the first 2 s, m/s.
+    pub mean_speed_error: f32,
+    /// Mean forward speed after the first 2 s, m/s.
+    pub mean_speed: f32,
+    /// Robots whose episode terminated (base contact or tilt).
+    pub terminations: usize,
+    /// Fraction of robot-steps with the base tilted less than 25 degrees.
+    pub upright_fraction: f32,
+    /// Whether the walking check passes.
+    pub passed: bool,
+    /// The settings.
+    pub check: WalkCheck,
+}
+
+/// Loads the nominal policy of a checkpoint folder.
+pub fn load_policy(path: &Path) -> Result<(NominalPolicy, crate::TrainConfig)> {
+    let found = checkpoint::load(path)?;
+    let config = found.meta.config.clone();
+    if config.env.stage == Stage::Residual {
+        return Err(invalid("policy", "the walking check runs nominal policies; this is a residual checkpoint"));
+    }
+    let layout = thermoloco_envs::ObservationLayout::new(config.env.stage);
+    let shape = PolicyShape {
+        frame_size: layout.frame_size,
+        history_size: layout.history_size,
+        encoder_hidden: config.networks.encoder_hidden.clone(),
+        actor_hidden: config.networks.actor_hidden.clone(),
+    };
+    let tensors = found
+        .tensors
+        .iter()
+        .filter_map(|(name, tensor)| name.strip_prefix("net.").map(|short| (short.to_string(), tensor.clone())))
+        .collect();
+    Ok((NominalPolicy::from_tensors(shape, &tensors)?, config))
+}
+
+/// Runs the walking check with `policy` (trained under `trained`'s env settings).
+pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCheck) -> Result<WalkReport> {
+    let mut env = EnvConfig {
+        num_envs: check.robots,
+        seed: check.seed,
+        stage: trained.env.stage,
+        terrain: TerrainConfig { kind: check.terrain, ..trained.env.terrain.clone() },
+        randomization: RandomizationConfig::none(),
+        sim: SimConfig { episode_length_s: check.duration_s + 1.0, ..trained.env.sim.clone() },
+        control: trained.env.control.clone(),
+        observations: trained.env.observations.clone(),
+        rewards: trained.env.rewards.clone(),
+        spawn_height_m: Some(0.30),
+        ..EnvConfig::default()
+    };
+    env.commands.lin_vel_x = [check.speed, check.speed];
+    env.commands.lin_vel_y = [0.0, 0.0];
+    env.commands.ang_vel_yaw = [0.0, 0.0];
+    env.commands.zero_below = 0.0;
+    env.thermal.initial_motor_c = [30.0, 30.0];
+    env.thermal.ambient_c = [25.0, 25.0];
+    let envs = VecEnv::new(env, std::thread::available_parallelism().map_or(1, |count| count.get()))?;
+    let layout = envs.layout().clone();
+    let (velocity_offset, _) = layout.critic_block("base_lin_vel").expect("critic carries the base velocity");
+    let (gravity_offset, _) = layout.critic_block("projected_gravity").expect("critic carries gravity");
+    let velocity_scale = trained.env.observations.lin_vel_scale;
+    let steps = (check.duration_s / trained.env.policy_dt()).round() as usize;
+    let settle = (2.0 / trained.env.policy_dt()).round() as usize;
+    let mut worker = RolloutWorker::new(envs, check.seed);
+    let rollout = worker.collect(policy, steps, true)?;
+    let critic = layout.critic_size;
+    let (mut error_sum, mut speed_sum, mut counted, mut upright) = (0.0f64, 0.0f64, 0usize, 0usize);
+    let cos_limit = 25f32.to_radians().cos();
+    for step in 0..steps {
+        for robot in 0..check.robots {
+            let row = &rollout.next_critic[(step * check.robots + robot) * critic..][..critic];
+            if -row[gravity_offset + 2] > cos_limit {
+                upright += 1;
+            }
+            if step >= settle {
+                let forward = row[velocity_offset] / velocity_scale;
+                error_sum += f64::from((forward - check.speed).abs());
+                speed_sum += f64::from(forward);
+                counted += 1;
+            }
+        }
+    }
+    let terminations =
+        rollout.reports.iter().filter(|report| report.reason != thermoloco_envs::EndReason::TimeOut).count();
+    let mean_speed_error = (error_sum / counted.max(1) as f64) as f32;
+    let upright_fraction = upright as f32 / (steps * check.robots).max(1) as f32;
+    Ok(WalkReport {
+        mean_speed_error,
+        mean_speed: (speed_sum / counted.max(1) as f64) as f32,
+        terminations,
+        upright_fraction,
+        passed: mean_speed_error < 0.1 && terminations == 0 && upright_fraction >= 1.0,
+        check: check.clone(),
+    })
+}
