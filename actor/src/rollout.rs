@@ -56,6 +56,22 @@ impl RolloutWorker {
         Self { envs, rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_ac70) }
     }
 
+    /// Actions around `means` [N, 12] with `std` (the means themselves when `deterministic`); pushes
+    /// each env's log-probability.
+    fn sample(&mut self, means: &[f32], std: &[f32], deterministic: bool, log_probs: &mut Vec<f32>) -> Vec<f32> {
+        let mut actions = means.to_vec();
+        if !deterministic {
+            for (index, action) in actions.iter_mut().enumerate() {
+                let noise: f32 = StandardNormal.sample(&mut self.rng);
+                *action += std[index % NUM_JOINTS] * noise;
+            }
+        }
+        for (action, mean) in actions.chunks_exact(NUM_JOINTS).zip(means.chunks_exact(NUM_JOINTS)) {
+            log_probs.push(gaussian_log_prob(action, mean, std));
+        }
+        actions
+    }
+
     /// Restarts the action-noise stream from `seed` (the learner reseeds per iteration, so that a
     /// resumed run draws the same noise as a straight one).
     pub fn reseed(&mut self, seed: u64) {
@@ -74,17 +90,7 @@ impl RolloutWorker {
             rollout.histories.extend_from_slice(&buffers.histories);
             rollout.critic.extend_from_slice(&buffers.critic);
             let output = policy.forward(&buffers.histories, count);
-            let mut actions = output.mean.clone();
-            if !deterministic {
-                for (index, action) in actions.iter_mut().enumerate() {
-                    let noise: f32 = StandardNormal.sample(&mut self.rng);
-                    *action += policy.std[index % NUM_JOINTS] * noise;
-                }
-            }
-            for env in 0..count {
-                let range = env * NUM_JOINTS..(env + 1) * NUM_JOINTS;
-                rollout.log_probs.push(gaussian_log_prob(&actions[range.clone()], &output.mean[range], &policy.std));
-            }
+            let actions = self.sample(&output.mean, &policy.std, deterministic, &mut rollout.log_probs);
             let buffers = self.envs.step(&actions, None)?;
             rollout.rewards.extend_from_slice(&buffers.rewards);
             rollout.dones.extend_from_slice(&buffers.dones);
@@ -124,17 +130,7 @@ impl RolloutWorker {
             let latent = policy.nominal.encode(&buffers.histories, count).1;
             rollout.histories.extend_from_slice(&output.inputs);
             rollout.critic.extend(fill_critic(&buffers.critic, &latent));
-            let mut actions = output.mean.clone();
-            if !deterministic {
-                for (index, action) in actions.iter_mut().enumerate() {
-                    let noise: f32 = StandardNormal.sample(&mut self.rng);
-                    *action += policy.std[index % NUM_JOINTS] * noise;
-                }
-            }
-            for env in 0..count {
-                let range = env * NUM_JOINTS..(env + 1) * NUM_JOINTS;
-                rollout.log_probs.push(gaussian_log_prob(&actions[range.clone()], &output.mean[range], &policy.std));
-            }
+            let actions = self.sample(&output.mean, &policy.std, deterministic, &mut rollout.log_probs);
             let buffers = self.envs.step(&output.nominal, Some(&actions))?;
             rollout.rewards.extend_from_slice(&buffers.rewards);
             rollout.dones.extend_from_slice(&buffers.dones);

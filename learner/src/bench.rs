@@ -8,7 +8,6 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tch::{Device, Kind, Tensor};
-use thermoloco_actor::PolicyShape;
 use thermoloco_envs::{ObservationLayout, Stage};
 
 use crate::config::TrainConfig;
@@ -31,19 +30,7 @@ pub struct PpoBenchRow {
 }
 
 fn sizes(config: &TrainConfig) -> NetworkSizes {
-    let layout = ObservationLayout::new(Stage::Nominal);
-    NetworkSizes {
-        policy: PolicyShape {
-            frame_size: layout.frame_size,
-            history_size: layout.history_size,
-            encoder_hidden: config.networks.encoder_hidden.clone(),
-            actor_hidden: config.networks.actor_hidden.clone(),
-        },
-        critic_input: layout.critic_size,
-        critic_hidden: config.networks.critic_hidden.clone(),
-        target_input: layout.frame_size,
-        prototypes: config.him.prototypes,
-    }
+    crate::runner::network_sizes(config, &ObservationLayout::new(Stage::Nominal))
 }
 
 fn synthetic_batch(size: i64, sizes: &NetworkSizes) -> Batch {

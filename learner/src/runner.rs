@@ -117,8 +117,8 @@ fn device_of(name: &str) -> Result<Device> {
     }
 }
 
-fn network_sizes(config: &TrainConfig, envs: &VecEnv) -> NetworkSizes {
-    let layout = envs.layout();
+/// Network sizes of the nominal architecture for a stage's observation layout.
+pub fn network_sizes(config: &TrainConfig, layout: &thermoloco_envs::ObservationLayout) -> NetworkSizes {
     NetworkSizes {
         policy: PolicyShape {
             frame_size: layout.frame_size,
@@ -144,7 +144,7 @@ fn build_networks(
 ) -> Result<StageNetworks> {
     if config.env.stage != Stage::Residual {
         return Ok(StageNetworks::Nominal(NominalNetworks::new(
-            network_sizes(config, envs),
+            network_sizes(config, envs.layout()),
             config.ppo.initial_std,
             device,
         )));
