@@ -20,9 +20,9 @@ setup:
 	fi
 	@ln -sfn "$(TORCH_CACHE)/torch" .libtorch
 
-## The main job: single-machine training of the laptop preset (resumes from runs/laptop).
+## The main job: the laptop pipeline (nominal, residual, MTP), resuming from runs/laptop/<stage>/.
 train: setup
-	$(CARGO) run --release -p thermoloco-learner --bin thermoloco -- train --preset laptop
+	$(CARGO) run --release -p thermoloco-learner --bin thermoloco -- train --preset laptop --stage all
 
 ## The env demo: 64 robots standing on the rough grid, then trotting (scripted) on flat ground.
 demo:

@@ -79,13 +79,20 @@ pub struct BudgetConfig {
     pub nominal_samples: u64,
     /// Residual stage samples.
     pub residual_samples: u64,
-    /// MTP stage samples (paper: 6000 iterations on the terrain curriculum, then the fine-tuning).
+    /// MTP stage samples (paper: 6000 iterations on the terrain curriculum).
     pub mtp_samples: u64,
+    /// MTP fine-tuning samples (R_th on nearly flat terrain).
+    pub mtp_finetune_samples: u64,
 }
 
 impl Default for BudgetConfig {
     fn default() -> Self {
-        Self { nominal_samples: 50_000_000, residual_samples: 20_000_000, mtp_samples: 50_000_000 }
+        Self {
+            nominal_samples: 50_000_000,
+            residual_samples: 20_000_000,
+            mtp_samples: 50_000_000,
+            mtp_finetune_samples: 10_000_000,
+        }
     }
 }
 
@@ -156,6 +163,7 @@ impl TrainConfig {
         config.env.num_envs = 4096;
         config.budget.nominal_samples = 6000 * 4096 * config.ppo.steps_per_env as u64;
         config.budget.mtp_samples = config.budget.nominal_samples;
+        config.budget.mtp_finetune_samples = 1000 * 4096 * config.ppo.steps_per_env as u64;
         config.residual.num_envs = Some(16384);
         config.budget.residual_samples = 3000 * 16384 * config.ppo.steps_per_env as u64;
         config
@@ -174,6 +182,7 @@ impl TrainConfig {
         config.budget.nominal_samples = 8 * 8 * 6;
         config.budget.residual_samples = 8 * 8 * 6;
         config.budget.mtp_samples = 8 * 8 * 6;
+        config.budget.mtp_finetune_samples = 8 * 8 * 3;
         config.checkpoint_every = 1;
         config
     }

@@ -11,6 +11,7 @@ pub mod error;
 pub mod eval;
 pub mod him;
 pub mod networks;
+pub mod pipeline;
 pub mod ppo;
 pub mod returns;
 pub mod runner;

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
-use thermoloco_learner::{checkpoint, Runner, TrainConfig};
+use thermoloco_learner::pipeline::{self, StageKind};
+use thermoloco_learner::{IterationLog, Runner, TrainConfig};
 
 /// Thermal-aware quadruped locomotion training.
 #[derive(Parser, Debug)]
@@ -124,7 +125,7 @@ struct TrainArgs {
     /// TOML config (replaces the preset).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Stage to train: nominal, residual (needs --nominal) or mtp.
+    /// Stage to train: nominal, residual (needs --nominal), mtp, or all (the whole pipeline in RUN_DIR/<stage>/).
     #[arg(long, default_value = "nominal")]
     stage: String,
     /// Residual stage: the nominal checkpoint folder to freeze.
@@ -176,28 +177,20 @@ fn load_config(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<TrainConf
     }
 }
 
+fn print_progress(metrics: &mut std::fs::File, runner: &Runner, log: &IterationLog) {
+    let frac = log.track_lin_frac.map_or("-".to_string(), |value| format!("{value:.3}"));
+    println!(
+        "{} it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | std {:.2} | lr {:.2e}",
+        runner.config.env.stage.name(), log.iteration, log.samples, log.wall_time_s, log.samples_per_s, log.collect_s, log.learn_s,
+        log.mean_reward, log.episodes, frac, log.mean_terrain_level, log.lin_vel_x, log.action_std, log.update.learning_rate
+    );
+    if let Ok(line) = serde_json::to_string(log) {
+        let _ = writeln!(metrics, "{line}");
+    }
+}
+
 fn train(args: TrainArgs) -> anyhow::Result<()> {
     let mut config = load_config(&args.preset, &args.config)?;
-    config.env.stage = match args.stage.as_str() {
-        "nominal" => thermoloco_envs::Stage::Nominal,
-        "mtp" => thermoloco_envs::Stage::Mtp,
-        "residual" => thermoloco_envs::Stage::Residual,
-        other => bail!("unknown stage `{other}` (nominal, residual, mtp; `all` is not implemented yet)"),
-    };
-    if let Some(path) = &args.nominal {
-        config.residual.nominal_checkpoint = Some(path.clone());
-    }
-    if let (thermoloco_envs::Stage::Residual, Some(envs)) = (config.env.stage, config.residual.num_envs) {
-        config.env.num_envs = envs;
-    }
-    if args.mtp_finetune {
-        if config.env.stage != thermoloco_envs::Stage::Mtp {
-            bail!("--mtp-finetune needs --stage mtp");
-        }
-        config.env.thermal.reward_in_mtp = true;
-        config.env.terrain.kind = thermoloco_envs::terrain::TerrainKind::NearlyFlat;
-        config.curriculum.terrain = false;
-    }
     if let Some(run_dir) = args.run_dir {
         config.run_dir = run_dir;
     }
@@ -207,44 +200,38 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(envs) = args.envs {
         config.env.num_envs = envs;
     }
-    config.validate()?;
-    let resume = if args.fresh { None } else { checkpoint::latest(&config.run_dir) };
-    if let Some(found) = &resume {
-        println!("resuming from {} (iteration {})", found.path.display(), found.meta.iteration);
-    }
-    let total = args.iterations.unwrap_or_else(|| config.stage_iterations());
-    let resuming = resume.is_some();
-    let mut runner = Runner::new(config, resume)?;
-    if let (Some(path), false) = (&args.init_from, resuming) {
-        let source = checkpoint::load(path)?;
-        thermoloco_learner::weights::restore_networks(runner.networks.actor_critic(), &source.tensors)?;
-        println!("initialised the networks from {} (iteration {})", path.display(), source.meta.iteration);
-    }
-    let remaining = total.saturating_sub(runner.iteration);
-    println!(
-        "training {} stage: {} envs x {} steps = {} samples/iteration, {} iterations to go, run folder {}",
-        runner.config.env.stage.name(),
-        runner.config.env.num_envs,
-        runner.config.ppo.steps_per_env,
-        runner.config.samples_per_iteration(),
-        remaining,
-        runner.config.run_dir.display()
-    );
-    std::fs::create_dir_all(&runner.config.run_dir)?;
-    let metrics_path = runner.config.run_dir.join("metrics.jsonl");
+    std::fs::create_dir_all(&config.run_dir).with_context(|| format!("cannot create {}", config.run_dir.display()))?;
+    let metrics_path = config.run_dir.join("metrics.jsonl");
     let mut metrics = std::fs::OpenOptions::new().create(true).append(true).open(&metrics_path)?;
-    runner.learn(remaining, |log| {
-        let frac = log.track_lin_frac.map_or("-".to_string(), |value| format!("{value:.3}"));
-        println!(
-            "it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | std {:.2} | lr {:.2e}",
-            log.iteration, log.samples, log.wall_time_s, log.samples_per_s, log.collect_s, log.learn_s, log.mean_reward,
-            log.episodes, frac, log.mean_terrain_level, log.lin_vel_x, log.action_std, log.update.learning_rate
-        );
-        if let Ok(line) = serde_json::to_string(log) {
-            let _ = writeln!(metrics, "{line}");
+    let mut progress = |runner: &Runner, log: &IterationLog| print_progress(&mut metrics, runner, log);
+    let kind = match args.stage.as_str() {
+        "all" => {
+            println!("training the pipeline (nominal, residual, mtp, mtp fine-tuning) in {}", config.run_dir.display());
+            pipeline::run_all(&config, &mut progress)?;
+            return Ok(());
         }
-    })?;
-    let path = runner.save_checkpoint()?;
+        "nominal" => StageKind::Nominal,
+        "residual" => StageKind::Residual,
+        "mtp" if args.mtp_finetune => StageKind::MtpFinetune,
+        "mtp" => StageKind::Mtp,
+        other => bail!("unknown stage `{other}` (nominal, residual, mtp, all)"),
+    };
+    if args.mtp_finetune && kind != StageKind::MtpFinetune {
+        bail!("--mtp-finetune needs --stage mtp");
+    }
+    let mut config = pipeline::stage_config(&config, kind);
+    if let Some(path) = &args.nominal {
+        config.residual.nominal_checkpoint = Some(path.clone());
+    }
+    println!(
+        "training {} stage: {} envs x {} steps = {} samples/iteration, run folder {}",
+        config.env.stage.name(),
+        config.env.num_envs,
+        config.ppo.steps_per_env,
+        config.samples_per_iteration(),
+        config.run_dir.display()
+    );
+    let path = pipeline::run_stage(config, args.init_from.as_deref(), args.iterations, args.fresh, &mut progress)?;
     println!("final checkpoint {}", path.display());
     Ok(())
 }

@@ -151,3 +151,28 @@ fn the_walking_check_fails_an_untrained_policy() {
     assert!(report.mean_speed_error > 0.1, "{report:?}");
     let _ = std::fs::remove_dir_all(run_dir);
 }
+
+#[test]
+fn the_pipeline_runs_every_stage_and_resumes_where_it_stopped() {
+    let run_dir = scratch("pipeline");
+    let config = smoke(run_dir.clone());
+    thermoloco_learner::pipeline::run_all(&config, |_, _| {}).unwrap();
+    let final_iteration = |stage: &str| checkpoint::latest(&run_dir.join(stage)).map(|found| found.meta.iteration);
+    assert_eq!(final_iteration("nominal"), Some(6));
+    assert_eq!(final_iteration("residual"), Some(6));
+    assert_eq!(final_iteration("mtp"), Some(6));
+    assert_eq!(final_iteration("mtp_finetune"), Some(3));
+    let residual = checkpoint::latest(&run_dir.join("residual")).unwrap();
+    assert_eq!(residual.meta.stage, "residual");
+    assert!(
+        residual.tensors.keys().any(|name| name.starts_with("frozen.encoder.")),
+        "the frozen nominal travels with the residual checkpoint"
+    );
+    let finetune = checkpoint::latest(&run_dir.join("mtp_finetune")).unwrap();
+    assert!(finetune.meta.config.env.thermal.reward_in_mtp);
+    // A second call finds every stage done and trains nothing more.
+    let mut iterations = 0;
+    thermoloco_learner::pipeline::run_all(&config, |_, _| iterations += 1).unwrap();
+    assert_eq!(iterations, 0);
+    let _ = std::fs::remove_dir_all(run_dir);
+}

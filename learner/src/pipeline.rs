@@ -1,0 +1,113 @@
+//! Stage orchestration: each stage's configuration, resuming runs, and the whole pipeline
+//! (`--stage all`): nominal, then the residual stage on the frozen nominal, then the MTP baseline
+//! (terrain curriculum with R_nom, then fine-tuning with R_th on nearly flat ground).
+
+use std::path::{Path, PathBuf};
+
+use thermoloco_envs::terrain::TerrainKind;
+use thermoloco_envs::Stage;
+
+use crate::checkpoint;
+use crate::error::Result;
+use crate::runner::{IterationLog, Runner};
+use crate::weights;
+use crate::TrainConfig;
+
+/// The stages a pipeline runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageKind {
+    /// Stage 1.
+    Nominal,
+    /// Stage 2 (needs a nominal checkpoint).
+    Residual,
+    /// MTP on the terrain curriculum with R_nom.
+    Mtp,
+    /// MTP fine-tuning with R_th on nearly flat terrain (initialised from an MTP checkpoint).
+    MtpFinetune,
+}
+
+impl StageKind {
+    /// Folder name of the stage inside a pipeline's run folder.
+    pub fn name(self) -> &'static str {
+        match self {
+            StageKind::Nominal => "nominal",
+            StageKind::Residual => "residual",
+            StageKind::Mtp => "mtp",
+            StageKind::MtpFinetune => "mtp_finetune",
+        }
+    }
+}
+
+/// `base` specialised to `kind`: stage, env count, terrain, rewards, budget.
+pub fn stage_config(base: &TrainConfig, kind: StageKind) -> TrainConfig {
+    let mut config = base.clone();
+    match kind {
+        StageKind::Nominal => config.env.stage = Stage::Nominal,
+        StageKind::Residual => {
+            config.env.stage = Stage::Residual;
+            if let Some(envs) = config.residual.num_envs {
+                config.env.num_envs = envs;
+            }
+        }
+        StageKind::Mtp => config.env.stage = Stage::Mtp,
+        StageKind::MtpFinetune => {
+            config.env.stage = Stage::Mtp;
+            config.env.thermal.reward_in_mtp = true;
+            config.env.terrain.kind = TerrainKind::NearlyFlat;
+            config.curriculum.terrain = false;
+            config.budget.mtp_samples = config.budget.mtp_finetune_samples;
+        }
+    }
+    config
+}
+
+/// Trains one stage in `config.run_dir` (resuming from its newest good checkpoint unless `fresh`;
+/// a fresh run starts from `init_from`'s weights when given) and returns its final checkpoint.
+pub fn run_stage(
+    config: TrainConfig,
+    init_from: Option<&Path>,
+    iterations: Option<usize>,
+    fresh: bool,
+    mut progress: impl FnMut(&Runner, &IterationLog),
+) -> Result<PathBuf> {
+    config.validate()?;
+    let resume = if fresh { None } else { checkpoint::latest(&config.run_dir) };
+    if let Some(found) = &resume {
+        tracing::info!(path = %found.path.display(), iteration = found.meta.iteration, "resuming");
+    }
+    let total = iterations.unwrap_or_else(|| config.stage_iterations());
+    let resuming = resume.is_some();
+    let mut runner = Runner::new(config, resume)?;
+    if let (Some(path), false) = (init_from, resuming) {
+        let source = checkpoint::load(path)?;
+        weights::restore_networks(runner.networks.actor_critic(), &source.tensors)?;
+        tracing::info!(path = %path.display(), "initialised the networks");
+    }
+    std::fs::create_dir_all(&runner.config.run_dir)
+        .map_err(|source| crate::LearnerError::Io { path: runner.config.run_dir.clone(), source })?;
+    let remaining = total.saturating_sub(runner.iteration);
+    for _ in 0..remaining {
+        let log = runner.iterate()?;
+        progress(&runner, &log);
+    }
+    runner.save_checkpoint()
+}
+
+/// The whole pipeline in `base.run_dir/<stage>/`; each stage resumes where it stopped.
+pub fn run_all(base: &TrainConfig, mut progress: impl FnMut(&Runner, &IterationLog)) -> Result<()> {
+    let folder = |kind: StageKind| base.run_dir.join(kind.name());
+    let mut nominal = stage_config(base, StageKind::Nominal);
+    nominal.run_dir = folder(StageKind::Nominal);
+    let nominal_final = run_stage(nominal, None, None, false, &mut progress)?;
+    let mut residual = stage_config(base, StageKind::Residual);
+    residual.run_dir = folder(StageKind::Residual);
+    residual.residual.nominal_checkpoint = Some(nominal_final);
+    run_stage(residual, None, None, false, &mut progress)?;
+    let mut mtp = stage_config(base, StageKind::Mtp);
+    mtp.run_dir = folder(StageKind::Mtp);
+    let mtp_final = run_stage(mtp, None, None, false, &mut progress)?;
+    let mut finetune = stage_config(base, StageKind::MtpFinetune);
+    finetune.run_dir = folder(StageKind::MtpFinetune);
+    run_stage(finetune, Some(&mtp_final), None, false, &mut progress)?;
+    Ok(())
+}
