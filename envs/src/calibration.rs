@@ -62,9 +62,57 @@ fn yaw_of(rotation: crate::sim::Rotation) -> f32 {
     (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
 }
 
-/// Runs the walk and the cooling analysis.
+/// Chooses every env's raw actions [N, 12] at each policy step: the scripted trot here, a trained
+/// policy in the learner crate (`thermoloco calibrate --policy`).
+pub trait Driver {
+    /// Actions for policy step `step` given the envs' current state and observations.
+    fn actions(&mut self, envs: &VecEnv, step: usize) -> Vec<f32>;
+}
+
+/// The scripted heading/speed-controlled trot, one controller per env.
+pub struct ScriptedTrot {
+    controllers: Vec<TrotController>,
+}
+
+impl ScriptedTrot {
+    /// Trot controllers for `envs` envs at `speed` m/s.
+    pub fn new(envs: usize, speed: f32) -> Self {
+        Self { controllers: vec![TrotController::new(speed); envs] }
+    }
+}
+
+impl Driver for ScriptedTrot {
+    fn actions(&mut self, envs: &VecEnv, step: usize) -> Vec<f32> {
+        let (dt, scale) = (envs.config().policy_dt(), envs.config().control.action_scale);
+        let mut actions = Vec::with_capacity(envs.num_envs() * NUM_JOINTS);
+        for (env, controller) in envs.envs().iter().zip(self.controllers.iter_mut()) {
+            let base = env.world().base_state();
+            let yaw = yaw_of(base.rotation);
+            let velocity = base.linear_velocity;
+            let forward = velocity.x * yaw.cos() + velocity.y * yaw.sin();
+            let lateral = -velocity.x * yaw.sin() + velocity.y * yaw.cos();
+            actions.extend(controller.actions(step as f32 * dt, scale, yaw, base.angular_velocity.z, forward, lateral));
+        }
+        actions
+    }
+}
+
+/// Commands held at `speed` m/s straight ahead (what a policy driver follows).
+fn straight_commands(config: &mut EnvConfig, speed: f32) {
+    config.commands.lin_vel_x = [speed, speed];
+    config.commands.lin_vel_y = [0.0, 0.0];
+    config.commands.ang_vel_yaw = [0.0, 0.0];
+    config.commands.zero_below = 0.0;
+}
+
+/// Runs the walk under the scripted trot and the cooling analysis.
 pub fn run(scenario: &CalibrationScenario) -> Result<CalibrationReport> {
-    let config = EnvConfig {
+    run_with(scenario, &mut ScriptedTrot::new(1, scenario.speed_m_s))
+}
+
+/// Runs the walk under `driver` and the cooling analysis.
+pub fn run_with(scenario: &CalibrationScenario, driver: &mut dyn Driver) -> Result<CalibrationReport> {
+    let mut config = EnvConfig {
         num_envs: 1,
         terrain: TerrainConfig::flat(),
         randomization: RandomizationConfig { added_mass_kg: [scenario.payload_kg; 2], ..RandomizationConfig::none() },
@@ -72,22 +120,17 @@ pub fn run(scenario: &CalibrationScenario) -> Result<CalibrationReport> {
         thermal: crate::thermal::ThermalConfig { params: scenario.params.clone(), ..Default::default() },
         ..EnvConfig::default()
     };
+    straight_commands(&mut config, scenario.speed_m_s);
     let dt = config.policy_dt();
-    let scale = config.control.action_scale;
     let mut envs = VecEnv::new(config, 1)?;
     let model = ThermalModel::new(scenario.params.clone().unwrap_or_else(ThermalParams::a1));
     envs.set_temperatures(0, scenario.ambient_c, &[scenario.initial_c; NUM_MOTORS]);
-    let mut controller = TrotController::new(scenario.speed_m_s);
     let (mut speed_sum, mut steps) = (0.0f32, 0usize);
     let mut crossing = None;
     let max_steps = (scenario.max_duration_s / dt) as usize;
     while steps < max_steps {
-        let base = envs.envs()[0].world().base_state();
-        let yaw = yaw_of(base.rotation);
-        let velocity = base.linear_velocity;
-        let forward = velocity.x * yaw.cos() + velocity.y * yaw.sin();
-        let lateral = -velocity.x * yaw.sin() + velocity.y * yaw.cos();
-        let actions = controller.actions(steps as f32 * dt, scale, yaw, base.angular_velocity.z, forward, lateral);
+        let velocity = envs.envs()[0].world().base_state().linear_velocity;
+        let actions = driver.actions(&envs, steps);
         envs.step(&actions, None)?;
         steps += 1;
         speed_sum += velocity.x.hypot(velocity.y);
@@ -167,8 +210,18 @@ pub fn run_course(
     trials: usize,
     params: Option<ThermalParams>,
 ) -> Result<CourseReport> {
+    run_course_with(kind, trials, params, &mut ScriptedTrot::new(trials, 1.0))
+}
+
+/// Runs `trials` trials on a course under `driver`.
+pub fn run_course_with(
+    kind: crate::terrain::TerrainKind,
+    trials: usize,
+    params: Option<ThermalParams>,
+    driver: &mut dyn Driver,
+) -> Result<CourseReport> {
     let terrain = TerrainConfig { kind, ..TerrainConfig::default() };
-    let config = EnvConfig {
+    let mut config = EnvConfig {
         num_envs: trials,
         terrain,
         randomization: RandomizationConfig {
@@ -180,26 +233,17 @@ pub fn run_course(
         thermal: crate::thermal::ThermalConfig { params, ..Default::default() },
         ..EnvConfig::default()
     };
+    straight_commands(&mut config, 1.0);
     let dt = config.policy_dt();
-    let scale = config.control.action_scale;
     let mut envs = VecEnv::new(config, 1)?;
     for index in 0..trials {
         envs.set_temperatures(index, 25.0, &[58.0; NUM_MOTORS]);
     }
     let start_x: Vec<f32> = envs.envs().iter().map(|env| env.world().base_state().position.x).collect();
-    let mut controllers = vec![TrotController::new(1.0); trials];
     let mut finished = vec![None::<(bool, f32)>; trials];
     let steps = (30.0 / dt) as usize;
     for step in 0..steps {
-        let mut actions = Vec::with_capacity(trials * NUM_JOINTS);
-        for (env, controller) in envs.envs().iter().zip(controllers.iter_mut()) {
-            let base = env.world().base_state();
-            let yaw = yaw_of(base.rotation);
-            let velocity = base.linear_velocity;
-            let forward = velocity.x * yaw.cos() + velocity.y * yaw.sin();
-            let lateral = -velocity.x * yaw.sin() + velocity.y * yaw.cos();
-            actions.extend(controller.actions(step as f32 * dt, scale, yaw, base.angular_velocity.z, forward, lateral));
-        }
+        let actions = driver.actions(&envs, step);
         envs.step(&actions, None)?;
         for report in envs.drain_reports() {
             finished[report.env_id].get_or_insert((false, step as f32 * dt));

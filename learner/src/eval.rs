@@ -136,3 +136,30 @@ pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCh
         check: check.clone(),
     })
 }
+
+/// Drives calibration scenarios with a trained nominal policy (acting with its mean).
+pub struct PolicyDriver<'a> {
+    /// The policy.
+    pub policy: &'a NominalPolicy,
+}
+
+impl thermoloco_envs::calibration::Driver for PolicyDriver<'_> {
+    fn actions(&mut self, envs: &VecEnv, _step: usize) -> Vec<f32> {
+        self.policy.forward(&envs.buffers().histories, envs.num_envs()).mean
+    }
+}
+
+/// The thermal calibration with a trained policy: the flat 3 kg walk from 30 C and, on the stairs
+/// and slope courses, `trials` trials from 58 C (the paper's Table II heating check).
+pub fn calibrate(policy: &NominalPolicy, trials: usize) -> Result<serde_json::Value> {
+    use thermoloco_envs::calibration::{self, CalibrationScenario};
+    let mut driver = PolicyDriver { policy };
+    let report = calibration::run_with(&CalibrationScenario::default(), &mut driver)?;
+    let mut value = serde_json::to_value(&report).map_err(|error| invalid("calibrate", error.to_string()))?;
+    let mut courses = Vec::new();
+    for kind in [TerrainKind::StairsCourse, TerrainKind::SlopeCourse] {
+        courses.push(calibration::run_course_with(kind, trials, None, &mut driver)?);
+    }
+    value["courses"] = serde_json::to_value(courses).map_err(|error| invalid("calibrate", error.to_string()))?;
+    Ok(value)
+}

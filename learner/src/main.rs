@@ -25,6 +25,18 @@ enum Command {
         #[command(subcommand)]
         command: ConfigCommand,
     },
+    /// Thermal calibration driven by a trained nominal policy (the JSON of `thermal-calibrate`, with courses).
+    Calibrate {
+        /// Checkpoint folder of a nominal policy.
+        #[arg(long)]
+        policy: PathBuf,
+        /// Trials per course.
+        #[arg(long, default_value_t = 8)]
+        trials: usize,
+        /// Where to write the JSON report.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Evaluations against a trained policy.
     Eval {
         #[command(subcommand)]
@@ -333,6 +345,16 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Train(args) => train(args),
         Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(&preset, &config),
+        Command::Calibrate { policy, trials, json } => {
+            let (loaded, _) = thermoloco_learner::eval::load_policy(&policy)?;
+            let report = thermoloco_learner::eval::calibrate(&loaded, trials.max(1))?;
+            let text = serde_json::to_string_pretty(&report)?;
+            println!("{text}");
+            if let Some(path) = json {
+                std::fs::write(&path, &text).with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            Ok(())
+        }
         Command::Eval { command: EvalCommand::Walk { policy, robots, speed, seed, terrain, json } } => {
             eval_walk(&policy, robots, speed, seed, &terrain, json.as_deref())
         }
