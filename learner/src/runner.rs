@@ -113,7 +113,8 @@ fn device_of(name: &str) -> Result<Device> {
     match name {
         "cpu" => Ok(Device::Cpu),
         _ if tch::Cuda::is_available() => Ok(Device::Cuda(0)),
-        _ => Err(invalid("device", "cuda requested but no CUDA device is available")),
+        _ if cfg!(feature = "cuda") => Err(invalid("device", "cuda requested but libtorch sees no CUDA device")),
+        _ => Err(invalid("device", "cuda requested, but this build has no CUDA: build with `--features cuda`")),
     }
 }
 
