@@ -169,6 +169,20 @@ impl TrainConfig {
         config
     }
 
+    /// The paper's recipe on flat ground (issue 5's second run): nominal stage with the HIM estimator,
+    /// Kp 40 / Kd 1, Table I rewards, the paper's randomisation, commands vx in [-1, 1], vy in
+    /// [-0.5, 0.5], yaw rate in [-1, 1], no terrain curriculum.
+    pub fn flat() -> Self {
+        let mut config = Self::laptop();
+        config.run_dir = PathBuf::from("runs/flat");
+        config.env.terrain.kind = TerrainKind::Flat;
+        config.env.commands.lin_vel_y = [-0.5, 0.5];
+        config.env.commands.ang_vel_yaw = [-1.0, 1.0];
+        config.curriculum.terrain = false;
+        config.checkpoint_every = 25;
+        config
+    }
+
     /// A tiny configuration for tests: few envs, small grid, short budget.
     pub fn smoke() -> Self {
         let mut config = Self::laptop();
@@ -192,8 +206,9 @@ impl TrainConfig {
         match name {
             "laptop" => Ok(Self::laptop()),
             "paper" => Ok(Self::paper()),
+            "flat" => Ok(Self::flat()),
             "smoke" => Ok(Self::smoke()),
-            other => Err(invalid("preset", format!("unknown preset `{other}` (laptop, paper, smoke)"))),
+            other => Err(invalid("preset", format!("unknown preset `{other}` (laptop, flat, paper, smoke)"))),
         }
     }
 
@@ -272,7 +287,7 @@ mod tests {
 
     #[test]
     fn presets_validate_and_translate_budgets() {
-        for name in ["laptop", "paper", "smoke"] {
+        for name in ["laptop", "flat", "paper", "smoke"] {
             TrainConfig::preset(name).unwrap().validate().unwrap();
         }
         let paper = TrainConfig::paper();
