@@ -220,6 +220,14 @@ impl TrainConfig {
         Ok(config)
     }
 
+    /// Threads for env stepping and torch: `threads`, or every core when it is 0.
+    pub fn resolved_threads(&self) -> usize {
+        if self.threads > 0 {
+            return self.threads;
+        }
+        std::thread::available_parallelism().map_or(1, |count| count.get())
+    }
+
     /// Samples per iteration.
     pub fn samples_per_iteration(&self) -> u64 {
         (self.env.num_envs * self.ppo.steps_per_env) as u64

@@ -196,11 +196,7 @@ impl Runner {
     /// A fresh run, or the resumption of `checkpoint`.
     pub fn new(config: TrainConfig, checkpoint: Option<Checkpoint>) -> Result<Self> {
         config.validate()?;
-        let threads = if config.threads == 0 {
-            std::thread::available_parallelism().map_or(1, |count| count.get())
-        } else {
-            config.threads
-        };
+        let threads = config.resolved_threads();
         tch::set_num_threads(threads as i32);
         tch::manual_seed(config.seed as i64);
         let device = device_of(&config.device)?;
@@ -254,12 +250,7 @@ impl Runner {
     /// Rebuilds and resets every env as a resume does (so a straight run can match a resumed one).
     pub fn reset_envs(&mut self) -> Result<()> {
         let env_config = EnvConfig { seed: env_seed(&self.config, self.iteration), ..self.config.env.clone() };
-        let pool_threads = if self.config.threads == 0 {
-            std::thread::available_parallelism().map_or(1, |count| count.get())
-        } else {
-            self.config.threads
-        };
-        self.worker.envs = VecEnv::new(env_config, pool_threads)?;
+        self.worker.envs = VecEnv::new(env_config, self.config.resolved_threads())?;
         Self::apply_curriculum(&mut self.worker.envs, &self.curriculum)
     }
 
