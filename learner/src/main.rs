@@ -164,6 +164,12 @@ struct TrainArgs {
     /// Number of envs (overrides the preset).
     #[arg(long)]
     envs: Option<usize>,
+    /// Checkpoint every this many iterations (overrides the preset).
+    #[arg(long)]
+    checkpoint_every: Option<usize>,
+    /// Checkpoints kept (overrides the preset; keep them all to find when a run first walks).
+    #[arg(long)]
+    keep_checkpoints: Option<usize>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -212,6 +218,13 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(envs) = args.envs {
         config.env.num_envs = envs;
     }
+    if let Some(every) = args.checkpoint_every {
+        config.checkpoint_every = every;
+    }
+    if let Some(keep) = args.keep_checkpoints {
+        config.keep_checkpoints = keep;
+    }
+    config.validate()?;
     std::fs::create_dir_all(&config.run_dir).with_context(|| format!("cannot create {}", config.run_dir.display()))?;
     let metrics_path = config.run_dir.join("metrics.jsonl");
     let mut metrics = std::fs::OpenOptions::new().create(true).append(true).open(&metrics_path)?;
