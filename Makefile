@@ -34,7 +34,9 @@ test: setup test-unit test-slow
 test-unit: setup
 	$(CARGO) test --release --workspace --exclude thermoloco-tests
 
+## The slower suites (fault tests start the real `thermoloco` and `thermoloco-actor` binaries).
 test-slow: setup
+	$(CARGO) build --release --bins
 	$(CARGO) test --release -p thermoloco-tests -- --test-threads=1
 
 BENCH_VENV ?= target/bench-venv

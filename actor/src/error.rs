@@ -22,6 +22,23 @@ pub enum ActorError {
     /// The env failed.
     #[error(transparent)]
     Env(#[from] thermoloco_envs::EnvError),
+    /// A policy update's tensor is malformed.
+    #[error(transparent)]
+    Tensor(#[from] thermoloco_proto::TensorError),
+    /// The learner's reply cannot be used; says which field.
+    #[error("learner reply field `{field}`: {reason}")]
+    BadReply {
+        /// The field.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The transport failed (connect, URL, stream).
+    #[error("transport: {0}")]
+    Transport(String),
+    /// The learner answered an RPC with an error status.
+    #[error("learner answered {0}")]
+    Status(#[from] tonic::Status),
 }
 
 /// Shorthand result type of the actor crate.

@@ -18,6 +18,9 @@ pub struct PolicyShape {
     pub encoder_hidden: Vec<usize>,
     /// Actor hidden sizes ([512, 256, 128]).
     pub actor_hidden: Vec<usize>,
+    /// Whether the actor's input carries the encoder's estimate and latent (false: the frame only,
+    /// legged_gym's flat recipe, and there is no encoder).
+    pub estimator: bool,
 }
 
 impl PolicyShape {
@@ -29,9 +32,18 @@ impl PolicyShape {
         sizes
     }
 
+    /// Actor input size: frame, plus estimate and latent with the estimator.
+    pub fn actor_input_size(&self) -> usize {
+        if self.estimator {
+            self.frame_size + ESTIMATE_SIZE + LATENT_SIZE
+        } else {
+            self.frame_size
+        }
+    }
+
     /// Actor layer sizes, input to output.
     pub fn actor_sizes(&self) -> Vec<usize> {
-        let mut sizes = vec![self.frame_size + ESTIMATE_SIZE + LATENT_SIZE];
+        let mut sizes = vec![self.actor_input_size()];
         sizes.extend(&self.actor_hidden);
         sizes.push(NUM_JOINTS);
         sizes
@@ -43,7 +55,7 @@ impl PolicyShape {
 pub struct NominalPolicy {
     /// Network sizes.
     pub shape: PolicyShape,
-    encoder: Mlp,
+    encoder: Option<Mlp>,
     actor: Mlp,
     /// Action standard deviation, shape [12].
     pub std: Vec<f32>,
@@ -52,9 +64,9 @@ pub struct NominalPolicy {
 /// Encoder outputs and actor means for a batch.
 #[derive(Debug, Clone)]
 pub struct PolicyOutput {
-    /// Velocity estimates, shape [N, 3].
+    /// Velocity estimates, shape [N, 3] (empty without an estimator).
     pub velocity: Vec<f32>,
-    /// L2-normalised latents, shape [N, 16].
+    /// L2-normalised latents, shape [N, 16] (empty without an estimator).
     pub latent: Vec<f32>,
     /// Action means, shape [N, 12].
     pub mean: Vec<f32>,
@@ -63,15 +75,22 @@ pub struct PolicyOutput {
 impl NominalPolicy {
     /// Builds the policy from named tensors, checking every shape.
     pub fn from_tensors(shape: PolicyShape, tensors: &NamedTensors) -> Result<Self> {
-        let encoder = Mlp::from_tensors(tensors, "encoder", &shape.encoder_sizes())?;
+        let encoder = match shape.estimator {
+            true => Some(Mlp::from_tensors(tensors, "encoder", &shape.encoder_sizes())?),
+            false => None,
+        };
         let actor = Mlp::from_tensors(tensors, "actor", &shape.actor_sizes())?;
         let std = fetch(tensors, "std", &[NUM_JOINTS])?;
         Ok(Self { shape, encoder, actor, std })
     }
 
-    /// Encoder on histories [N, history]: velocity [N, 3] and normalised latent [N, 16].
+    /// Encoder on histories [N, history]: velocity [N, 3] and normalised latent [N, 16] (both empty
+    /// without an estimator).
     pub fn encode(&self, histories: &[f32], batch: usize) -> (Vec<f32>, Vec<f32>) {
-        let raw = self.encoder.forward(histories, batch);
+        let Some(encoder) = &self.encoder else {
+            return (Vec::new(), Vec::new());
+        };
+        let raw = encoder.forward(histories, batch);
         let width = ESTIMATE_SIZE + LATENT_SIZE;
         let mut velocity = Vec::with_capacity(batch * ESTIMATE_SIZE);
         let mut latent = Vec::with_capacity(batch * LATENT_SIZE);
@@ -90,12 +109,13 @@ impl NominalPolicy {
         let (velocity, latent) = self.encode(histories, batch);
         let frame = self.shape.frame_size;
         let history = self.shape.history_size;
-        let width = frame + ESTIMATE_SIZE + LATENT_SIZE;
-        let mut input = Vec::with_capacity(batch * width);
+        let mut input = Vec::with_capacity(batch * self.shape.actor_input_size());
         for index in 0..batch {
             input.extend_from_slice(&histories[index * history..index * history + frame]);
-            input.extend_from_slice(&velocity[index * ESTIMATE_SIZE..(index + 1) * ESTIMATE_SIZE]);
-            input.extend_from_slice(&latent[index * LATENT_SIZE..(index + 1) * LATENT_SIZE]);
+            if self.shape.estimator {
+                input.extend_from_slice(&velocity[index * ESTIMATE_SIZE..(index + 1) * ESTIMATE_SIZE]);
+                input.extend_from_slice(&latent[index * LATENT_SIZE..(index + 1) * LATENT_SIZE]);
+            }
         }
         let mean = self.actor.forward(&input, batch);
         PolicyOutput { velocity, latent, mean }

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{invalid, EnvError, Result};
-use crate::layout::Stage;
+use crate::layout::{LayoutOptions, ObservationLayout, Stage};
 use crate::terrain::TerrainConfig;
 use crate::thermal::ThermalConfig;
 
@@ -71,6 +71,17 @@ impl EnvConfig {
         Ok(config)
     }
 
+    /// The observation layout this config gives (stage plus observation options).
+    pub fn layout(&self) -> ObservationLayout {
+        let observations = &self.observations;
+        let options = LayoutOptions {
+            base_lin_vel: observations.base_lin_vel,
+            privileged_critic: observations.privileged_critic,
+            estimator: observations.estimator,
+        };
+        ObservationLayout::with_options(self.stage, options)
+    }
+
     /// Policy time step, s (sim dt times decimation; 0.02 by default).
     pub fn policy_dt(&self) -> f32 {
         self.sim.dt * self.sim.decimation as f32
@@ -115,6 +126,16 @@ impl EnvConfig {
         positive("rewards.tracking_sigma", self.rewards.tracking_sigma)?;
         positive("termination.max_tilt_rad", self.termination.max_tilt_rad)?;
         positive("observations.temperature_scale", self.observations.temperature_scale)?;
+        non_negative("observations.noise_lin_vel", self.observations.noise_lin_vel)?;
+        if self.stage == Stage::Residual && (self.observations.base_lin_vel || !self.observations.estimator) {
+            return Err(invalid(
+                "observations.base_lin_vel",
+                "the residual stage's observation (eq. 5) has no base velocity and needs the estimator's latent",
+            ));
+        }
+        if !(self.rewards.soft_dof_pos_limit > 0.0 && self.rewards.soft_dof_pos_limit <= 1.0) {
+            return Err(invalid("rewards.soft_dof_pos_limit", "must be in (0, 1]"));
+        }
         range("thermal.initial_motor_c", self.thermal.initial_motor_c)?;
         range("thermal.ambient_c", self.thermal.ambient_c)?;
         positive("thermal.sigma", self.thermal.sigma)?;
@@ -244,6 +265,10 @@ pub struct RandomizationConfig {
     pub base_velocity: f32,
     /// Reset: base xy offset from the tile origin U(+-this), m (legged_gym 1.0).
     pub xy_offset_m: f32,
+    /// At creation, start each env's episode clock at a random step in [0, episode length), as
+    /// rsl_rl's `init_at_random_ep_len` (legged_gym, HIMLoco), so that time-outs do not come in waves
+    /// (false here; the learner's presets turn it on for training).
+    pub random_initial_episode_step: bool,
 }
 
 impl Default for RandomizationConfig {
@@ -259,6 +284,7 @@ impl Default for RandomizationConfig {
             joint_position_scale: [0.5, 1.5],
             base_velocity: 0.5,
             xy_offset_m: 1.0,
+            random_initial_episode_step: false,
         }
     }
 }
@@ -277,6 +303,7 @@ impl RandomizationConfig {
             joint_position_scale: [1.0, 1.0],
             base_velocity: 0.0,
             xy_offset_m: 0.0,
+            random_initial_episode_step: false,
         }
     }
 }
@@ -313,6 +340,17 @@ pub struct ObservationConfig {
     pub temperature_scale: f32,
     /// Every observation is clipped to +-this (100).
     pub clip: f32,
+    /// Put the base linear velocity (x `lin_vel_scale`) at the head of the actor's frame, as legged_gym's
+    /// flat recipe does (false: the paper's, the HIM encoder estimates it).
+    pub base_lin_vel: bool,
+    /// Noise amplitude of the observed base linear velocity, m/s (0.1, legged_gym).
+    pub noise_lin_vel: f32,
+    /// Give the critic the privileged tail (lin vel, force, heights; the paper's asymmetric critic).
+    /// false: the critic sees the actor's frame without noise (legged_gym's flat recipe).
+    pub privileged_critic: bool,
+    /// The actor's input carries the HIM encoder's velocity estimate and latent (the paper); false:
+    /// the actor sees its frame only (legged_gym's flat recipe).
+    pub estimator: bool,
 }
 
 impl Default for ObservationConfig {
@@ -332,6 +370,10 @@ impl Default for ObservationConfig {
             temperature_offset: 40.0,
             temperature_scale: 20.0,
             clip: 100.0,
+            base_lin_vel: false,
+            noise_lin_vel: 0.1,
+            privileged_critic: true,
+            estimator: true,
         }
     }
 }
@@ -368,6 +410,21 @@ pub struct RewardConfig {
     pub base_height_target: f32,
     /// Target foot z in the base frame, m (-0.20, HIMLoco's reading of the paper's 0.2 m).
     pub foot_clearance_target: f32,
+    /// legged_gym (not in Table I): joint torque penalty weight on sum tau^2 (0; flat recipe -2e-4).
+    pub torques: f32,
+    /// legged_gym: feet air time reward weight (0; flat recipe 1.0), paid at touch-down as air time - 0.5 s.
+    pub feet_air_time: f32,
+    /// legged_gym: weight of the count of penalised links touching the ground with more than 0.1 N (0; flat recipe -1).
+    pub collision: f32,
+    /// legged_gym: weight of the joint-position excess beyond the soft limits, rad (0; flat recipe -10).
+    pub dof_pos_limits: f32,
+    /// legged_gym: soft joint limits are this fraction of the range around its middle (0.9).
+    pub soft_dof_pos_limit: f32,
+    /// Links (name suffixes, e.g. `thigh`) whose ground contact the collision term counts.
+    pub collision_links: Vec<String>,
+    /// legged_gym's only_positive_rewards: the step total (termination term excepted) is clipped at 0
+    /// from below (false: the paper / HIMLoco).
+    pub only_positive: bool,
 }
 
 impl Default for RewardConfig {
@@ -387,6 +444,13 @@ impl Default for RewardConfig {
             tracking_sigma: 0.25,
             base_height_target: 0.38,
             foot_clearance_target: -0.20,
+            torques: 0.0,
+            feet_air_time: 0.0,
+            collision: 0.0,
+            dof_pos_limits: 0.0,
+            soft_dof_pos_limit: 0.9,
+            collision_links: vec!["thigh".into(), "calf".into()],
+            only_positive: false,
         }
     }
 }
@@ -399,11 +463,14 @@ pub struct TerminationConfig {
     pub base_contact: bool,
     /// Terminate when roll or pitch exceeds this, rad (1.0; ours).
     pub max_tilt_rad: f32,
+    /// Also terminate when one of these links (name suffixes, e.g. `hip`) touches the ground with more
+    /// than 1 N (none by default; the MuJoCo peer's flat recipe: hip and thigh).
+    pub contact_links: Vec<String>,
 }
 
 impl Default for TerminationConfig {
     fn default() -> Self {
-        Self { base_contact: true, max_tilt_rad: 1.0 }
+        Self { base_contact: true, max_tilt_rad: 1.0, contact_links: Vec::new() }
     }
 }
 

@@ -13,7 +13,7 @@ use crate::rewards::{self, StepQuantities};
 use crate::robot::RobotDescription;
 use crate::sim::{BaseState, RobotWorld};
 use crate::terrain::Terrain;
-use crate::thermal::{self, MotorThermalState, OverheatEvent, ThermalModel};
+use crate::thermal::{self, MotorThermalState, OverheatEvent, ThermalModel, ThermalParams};
 
 /// Read-only data shared by every env of a vector.
 pub struct EnvShared {
@@ -33,6 +33,47 @@ pub struct EnvShared {
     pub scan_points: Vec<[f32; 2]>,
     /// The discretised motor thermal model.
     pub thermal_model: ThermalModel,
+    /// Links whose ground contact the collision reward counts (indices into the robot's links).
+    pub collision_links: Vec<usize>,
+    /// Links whose ground contact ends an episode (besides the trunk).
+    pub termination_links: Vec<usize>,
+    /// Soft joint limits [low, high] of the dof_pos_limits reward, rad, shape [12].
+    pub soft_limits: Vec<[f32; 2]>,
+}
+
+impl EnvShared {
+    /// Derives everything the envs share from the config, the robot and the terrain (computed once).
+    pub fn new(config: EnvConfig, robot: RobotDescription, terrain: Terrain) -> Self {
+        let ground_shape = terrain.collider_shape();
+        let thermal_params = config.thermal.params.clone().unwrap_or_else(ThermalParams::a1);
+        let links_named = |suffixes: &[String]| -> Vec<usize> {
+            let matches = |name: &str| suffixes.iter().any(|suffix| name.ends_with(suffix.as_str()));
+            robot.links.iter().enumerate().filter(|(_, link)| matches(&link.name)).map(|(index, _)| index).collect()
+        };
+        let soft = config.rewards.soft_dof_pos_limit;
+        let soft_limits = robot
+            .links
+            .iter()
+            .map(|link| {
+                let middle = 0.5 * (link.joint.lower + link.joint.upper);
+                let half_range = 0.5 * (link.joint.upper - link.joint.lower) * soft;
+                [middle - half_range, middle + half_range]
+            })
+            .collect();
+        Self {
+            thermal_model: ThermalModel::new(thermal_params),
+            q0: robot.default_joint_positions(),
+            scan_points: observations::scan_points(),
+            layout: config.layout(),
+            collision_links: links_named(&config.rewards.collision_links),
+            termination_links: links_named(&config.termination.contact_links),
+            soft_limits,
+            ground_shape,
+            config,
+            robot,
+            terrain,
+        }
+    }
 }
 
 /// Why an episode ended.
@@ -43,6 +84,8 @@ pub enum EndReason {
     TimeOut,
     /// The trunk touched the terrain.
     BaseContact,
+    /// A link named in `termination.contact_links` touched the terrain.
+    LinkContact,
     /// The base tilted beyond the limit.
     Tilt,
     /// The physics produced a non-finite or runaway state; the env was reset and counted.
@@ -102,6 +145,7 @@ pub struct EnvSlices<'a> {
 
 #[derive(Default, Clone)]
 struct EpisodeSums {
+    steps: u32,
     tracking_lin_vel: f32,
     tracking_ang_vel: f32,
     total: f32,
@@ -135,6 +179,8 @@ pub struct Env {
     thermal: MotorThermalState,
     sums: EpisodeSums,
     blow_ups: u64,
+    feet_air_time: [f32; 4],
+    last_foot_contacts: [bool; 4],
 }
 
 /// Derived quantities of the current state, computed once per step.
@@ -192,8 +238,13 @@ impl Env {
             thermal: MotorThermalState::new(25.0),
             sums: EpisodeSums::default(),
             blow_ups: 0,
+            feet_air_time: [0.0; 4],
+            last_foot_contacts: [false; 4],
         };
         env.reset(shared);
+        if config.randomization.random_initial_episode_step {
+            env.episode_step = env.rng.random_range(0..config.max_episode_steps());
+        }
         env
     }
 
@@ -316,6 +367,8 @@ impl Env {
         self.last_last_residual = [0.0; NUM_JOINTS];
         self.thermal.randomise(&shared.thermal_model, &config.thermal, &mut self.rng);
         self.sums = EpisodeSums::default();
+        self.feet_air_time = [0.0; 4];
+        self.last_foot_contacts = [false; 4];
         self.world.joint_state(&mut self.q, &mut self.dq);
         self.dq_last = self.dq;
     }
@@ -375,8 +428,9 @@ impl Env {
 
     /// Reward of the step (times dt) and its two tracking parts: Table I (R_nom) in every stage,
     /// with the action terms on the residual actions plus R_th and R_reg in stage 2 (eq. 6), and R_th
-    /// in the MTP stage when configured (its fine-tuning phase).
-    fn reward(&self, shared: &EnvShared, kinematics: &Kinematics, terminated: bool) -> (f32, f32, f32) {
+    /// in the MTP stage when configured (its fine-tuning phase); legged_gym's extra terms where their
+    /// weights are set; the total clipped at zero before the termination term when `only_positive`.
+    fn reward(&mut self, shared: &EnvShared, kinematics: &Kinematics, terminated: bool) -> (f32, f32, f32) {
         let config = &shared.config;
         let dt = config.policy_dt();
         let (foot_z, foot_speed) = self.feet_in_base_frame(&kinematics.base);
@@ -398,9 +452,9 @@ impl Env {
             foot_z,
             foot_speed,
             actions,
-            terminated,
         };
         let (mut total, lin, ang) = rewards::nominal_reward(&config.rewards, &step, dt);
+        total += self.legged_gym_terms(shared);
         let thermal_config = &config.thermal;
         if residual_stage || (config.stage == Stage::Mtp && thermal_config.reward_in_mtp) {
             let max_temperature = shared.thermal_model.params.max_temperature_c as f32;
@@ -417,7 +471,49 @@ impl Env {
         if residual_stage {
             total += rewards::residual_regularisation(thermal_config.residual_regularisation, &self.residual_actions);
         }
+        if config.rewards.only_positive {
+            total = total.max(0.0);
+        }
+        if terminated {
+            total += config.rewards.termination;
+        }
         (total * dt, lin * dt, ang * dt)
+    }
+
+    /// legged_gym's terms that Table I lacks (torques, feet air time, collisions, soft joint limits),
+    /// weighted, without the dt factor; each is skipped when its weight is zero.
+    fn legged_gym_terms(&mut self, shared: &EnvShared) -> f32 {
+        let weights = &shared.config.rewards;
+        let physics_dt = shared.config.sim.dt;
+        let mut total = 0.0;
+        if weights.torques != 0.0 {
+            total += weights.torques * rewards::torques(&self.torques);
+        }
+        if weights.dof_pos_limits != 0.0 {
+            total += weights.dof_pos_limits * rewards::dof_pos_limits(&self.q, &shared.soft_limits);
+        }
+        if weights.collision != 0.0 {
+            let touching = shared
+                .collision_links
+                .iter()
+                .filter(|link| self.world.link_contact_force(**link, physics_dt) > 0.1)
+                .count();
+            total += weights.collision * touching as f32;
+        }
+        if weights.feet_air_time != 0.0 {
+            let forces = self.world.foot_contact_forces(physics_dt);
+            let contacts = forces.map(|force| force > 1.0);
+            let command = [self.commands[0], self.commands[1]];
+            let air = rewards::feet_air_time(
+                &mut self.feet_air_time,
+                &mut self.last_foot_contacts,
+                contacts,
+                command,
+                shared.config.policy_dt(),
+            );
+            total += weights.feet_air_time * air;
+        }
+        total
     }
 
     fn feet_in_base_frame(&self, base: &BaseState) -> ([f32; 4], [f32; 4]) {
@@ -441,6 +537,7 @@ impl Env {
         fresh_history: bool,
     ) {
         let inputs = FrameInputs {
+            lin_vel: kinematics.lin_vel,
             commands: self.commands,
             ang_vel: kinematics.ang_vel,
             gravity: kinematics.gravity,
@@ -456,7 +553,7 @@ impl Env {
         let frame_temperatures = (stage == Stage::Mtp).then_some(&temperatures[..]);
         observations::write_frame(&inputs, observation, frame_temperatures, out.frame, Some(&mut self.rng));
         observations::push_history(out.history, out.frame, fresh_history);
-        let proprio_size = shared.layout.critic_size - observations::PRIVILEGED_SIZE;
+        let proprio_size = shared.layout.critic_size - shared.layout.privileged_size;
         let (proprio, privileged) = out.critic.split_at_mut(proprio_size);
         if stage == Stage::Residual {
             let latent = shared.layout.actor_block("latent").expect("the residual layout has a latent block");
@@ -480,6 +577,9 @@ impl Env {
             );
         } else {
             observations::write_frame(&inputs, observation, frame_temperatures, proprio, None);
+        }
+        if privileged.is_empty() {
+            return;
         }
         let force = to_array(self.external_force);
         observations::write_privileged(
@@ -538,6 +638,12 @@ impl Env {
             Some(EndReason::BlowUp)
         } else if config.termination.base_contact && self.world.trunk_in_contact() {
             Some(EndReason::BaseContact)
+        } else if shared
+            .termination_links
+            .iter()
+            .any(|link| self.world.link_contact_force(*link, config.sim.dt) > 1.0)
+        {
+            Some(EndReason::LinkContact)
         } else if tilt > config.termination.max_tilt_rad {
             Some(EndReason::Tilt)
         } else if self.episode_step >= config.max_episode_steps() {
@@ -545,9 +651,10 @@ impl Env {
         } else {
             None
         };
-        let terminated = matches!(reason, Some(EndReason::BaseContact | EndReason::Tilt));
+        let terminated = matches!(reason, Some(EndReason::BaseContact | EndReason::LinkContact | EndReason::Tilt));
         let (reward, lin, ang) = if blow_up { (0.0, 0.0, 0.0) } else { self.reward(shared, &kinematics, terminated) };
         *out.reward = reward;
+        self.sums.steps += 1;
         self.sums.tracking_lin_vel += lin;
         self.sums.tracking_ang_vel += ang;
         self.sums.total += reward;
@@ -571,7 +678,7 @@ impl Env {
             } else {
                 ((position.x - self.spawn_xy[0]).powi(2) + (position.y - self.spawn_xy[1]).powi(2)).sqrt()
             },
-            mean_command_speed: self.sums.command_speed / self.episode_step as f32,
+            mean_command_speed: self.sums.command_speed / self.sums.steps.max(1) as f32,
             tracking_lin_vel_sum: self.sums.tracking_lin_vel,
             tracking_ang_vel_sum: self.sums.tracking_ang_vel,
             return_sum: self.sums.total,

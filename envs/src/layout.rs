@@ -85,6 +85,9 @@ pub struct ObservationLayout {
     pub actor_size: usize,
     /// Size of the critic input.
     pub critic_size: usize,
+    /// Size of the critic's privileged tail (lin vel 3 + force 3 + heights 187, or 0 when the
+    /// critic sees the frame only).
+    pub privileged_size: usize,
 }
 
 fn total(blocks: &[Block]) -> usize {
@@ -102,21 +105,61 @@ fn base_frame() -> Vec<Block> {
     ]
 }
 
+fn observed_frame(options: LayoutOptions) -> Vec<Block> {
+    let mut frame = Vec::new();
+    if options.base_lin_vel {
+        frame.push(env("base_lin_vel", 3));
+    }
+    frame.extend(base_frame());
+    frame
+}
+
 fn privileged() -> Vec<Block> {
     vec![env("base_lin_vel", 3), env("external_force", 3), env("heights", NUM_HEIGHT_POINTS)]
 }
 
+/// The options of a layout that the env config sets (legged_gym's flat recipe differs from the paper's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LayoutOptions {
+    /// The base linear velocity heads the frame (observed, not estimated).
+    pub base_lin_vel: bool,
+    /// The critic gets the privileged tail (lin vel, force, heights).
+    pub privileged_critic: bool,
+    /// The actor gets the HIM encoder's estimate and latent.
+    pub estimator: bool,
+}
+
+impl Default for LayoutOptions {
+    fn default() -> Self {
+        Self { base_lin_vel: false, privileged_critic: true, estimator: true }
+    }
+}
+
 impl ObservationLayout {
-    /// The layout of `stage`.
+    /// The paper's layout of `stage`.
     pub fn new(stage: Stage) -> Self {
+        Self::with_options(stage, LayoutOptions::default())
+    }
+
+    /// The layout of `stage` with `options` (the nominal and MTP stages honour them; the residual
+    /// stage's observation is eq. 5 whatever they say, and its critic is always privileged).
+    pub fn with_options(stage: Stage, options: LayoutOptions) -> Self {
+        let tail = |mut blocks: Vec<Block>| {
+            if options.privileged_critic {
+                blocks.extend(privileged());
+            }
+            blocks
+        };
+        let estimate = |mut blocks: Vec<Block>| {
+            if options.estimator {
+                blocks.extend([encoder("v_hat", ESTIMATE_SIZE), encoder("latent", LATENT_SIZE)]);
+            }
+            blocks
+        };
         let (frame, actor, critic) = match stage {
             Stage::Nominal => {
-                let frame = base_frame();
-                let mut actor = frame.clone();
-                actor.extend([encoder("v_hat", ESTIMATE_SIZE), encoder("latent", LATENT_SIZE)]);
-                let mut critic = frame.clone();
-                critic.extend(privileged());
-                (frame, actor, critic)
+                let frame = observed_frame(options);
+                (frame.clone(), estimate(frame.clone()), tail(frame))
             }
             Stage::Residual => {
                 let frame = base_frame();
@@ -135,17 +178,16 @@ impl ObservationLayout {
                 (frame, actor, critic)
             }
             Stage::Mtp => {
-                let mut frame = base_frame();
+                let mut frame = observed_frame(options);
                 frame.push(env("motor_temperatures", NUM_JOINTS));
-                let mut actor = frame.clone();
-                actor.extend([encoder("v_hat", ESTIMATE_SIZE), encoder("latent", LATENT_SIZE)]);
-                let mut critic = frame.clone();
-                critic.extend(privileged());
-                (frame, actor, critic)
+                (frame.clone(), estimate(frame.clone()), tail(frame))
             }
         };
         let frame_size = total(&frame);
+        let privileged_size =
+            if options.privileged_critic || stage == Stage::Residual { total(&privileged()) } else { 0 };
         Self {
+            privileged_size,
             stage,
             frame_size,
             history_size: HISTORY_LENGTH * frame_size,
@@ -228,6 +270,17 @@ mod tests {
             .collect();
         let expected = include_str!("../tests/snapshots/layouts.txt");
         assert_eq!(text, expected, "layout changed; update envs/tests/snapshots/layouts.txt deliberately");
+    }
+
+    #[test]
+    fn legged_gym_flat_layout_observes_velocity_and_shares_the_critic_input() {
+        let options = LayoutOptions { base_lin_vel: true, privileged_critic: false, estimator: false };
+        let layout = ObservationLayout::with_options(Stage::Nominal, options);
+        assert_eq!((layout.frame_size, layout.actor_size, layout.critic_size), (48, 48, 48));
+        assert_eq!(layout.actor_block("base_lin_vel"), Some((0, 3)));
+        assert_eq!(layout.privileged_size, 0);
+        assert_eq!(ObservationLayout::new(Stage::Nominal).privileged_size, 193);
+        assert_eq!(ObservationLayout::new(Stage::Residual).privileged_size, 193);
     }
 
     #[test]

@@ -8,6 +8,8 @@ use crate::layout::{HISTORY_LENGTH, NUM_JOINTS};
 
 /// Raw quantities a frame is built from (base frame, SI units).
 pub struct FrameInputs<'a> {
+    /// Base linear velocity in the base frame, m/s (written only when the config observes it).
+    pub lin_vel: [f32; 3],
     /// Velocity command: vx, vy (m/s), yaw rate (rad/s).
     pub commands: [f32; 3],
     /// Base angular velocity, rad/s.
@@ -36,7 +38,8 @@ fn noise(rng: &mut Option<&mut ChaCha8Rng>, amplitude: f32) -> f32 {
     }
 }
 
-/// Writes the 45-value proprioceptive frame (plus 12 temperatures when given), noisy when configured.
+/// Writes the 45-value proprioceptive frame (plus 12 temperatures when given; headed by the base
+/// linear velocity when `config.base_lin_vel`), noisy when configured.
 ///
 /// Noise is uniform, amplitude = noise scale x noise level x observation scale (legged_gym), drawn
 /// from `rng` when given and enabled in the config.
@@ -54,6 +57,12 @@ pub fn write_frame(
         out[cursor] = value.clamp(-config.clip, config.clip);
         cursor += 1;
     };
+    if config.base_lin_vel {
+        for axis in 0..3 {
+            let amplitude = config.noise_lin_vel * level * config.lin_vel_scale;
+            put(inputs.lin_vel[axis] * config.lin_vel_scale + noise(&mut rng, amplitude), out);
+        }
+    }
     let scales = command_scales(config);
     for axis in 0..3 {
         put(inputs.commands[axis] * scales[axis], out);
@@ -183,6 +192,7 @@ mod tests {
         let dq = [2.0; 12];
         let last = [0.5; 12];
         let inputs = FrameInputs {
+            lin_vel: [0.25, 0.0, -0.1],
             commands: [1.0, -0.5, 2.0],
             ang_vel: [4.0, 0.0, -4.0],
             gravity: [0.0, 0.0, -1.0],
@@ -200,6 +210,10 @@ mod tests {
         assert!((out[21] - 0.1).abs() < 1e-6);
         assert_eq!(out[33], 0.5);
         assert_eq!(out[45], 1.0); // (60 - 40) / 20
+        let observed = ObservationConfig { base_lin_vel: true, ..config };
+        let mut out = vec![0.0; 48];
+        write_frame(&inputs, &observed, None, &mut out, None);
+        assert_eq!(&out[..6], &[0.5, 0.0, -0.2, 2.0, -1.0, 0.5]);
     }
 
     #[test]

@@ -46,6 +46,47 @@ pub fn foot_clearance(foot_z_base: [f32; 4], foot_speed_xy_base: [f32; 4], targe
     foot_z_base.iter().zip(foot_speed_xy_base).map(|(z, speed)| (target - z).powi(2) * speed).sum()
 }
 
+/// legged_gym's torques term: sum tau^2, (N m)^2.
+pub fn torques(torques: &[f32]) -> f32 {
+    torques.iter().map(|value| value * value).sum()
+}
+
+/// legged_gym's dof_pos_limits term: how far each joint is beyond its soft limits [low, high], rad, summed.
+pub fn dof_pos_limits(q: &[f32], soft_limits: &[[f32; 2]]) -> f32 {
+    q.iter().zip(soft_limits).map(|(value, [low, high])| (low - value).max(0.0) + (value - high).max(0.0)).sum()
+}
+
+/// legged_gym's feet_air_time term, one policy step: the state is each foot's time in the air (s) and
+/// its contact of the last step. A foot counts as in contact when it or its last contact is (contact
+/// filtering); at a touch-down it pays air time - 0.5 s; nothing is paid when the planar command is
+/// below 0.1 m/s. Updates the state and returns the unweighted term.
+pub fn feet_air_time(
+    air_time: &mut [f32; 4],
+    last_contacts: &mut [bool; 4],
+    contacts: [bool; 4],
+    command_xy: [f32; 2],
+    dt: f32,
+) -> f32 {
+    let mut reward = 0.0;
+    for foot in 0..4 {
+        let filtered = contacts[foot] || last_contacts[foot];
+        let first_contact = air_time[foot] > 0.0 && filtered;
+        air_time[foot] += dt;
+        if first_contact {
+            reward += air_time[foot] - 0.5;
+        }
+        if filtered {
+            air_time[foot] = 0.0;
+        }
+    }
+    *last_contacts = contacts;
+    if command_xy[0].hypot(command_xy[1]) > 0.1 {
+        reward
+    } else {
+        0.0
+    }
+}
+
 /// ||a_t - a_{t-1}||^2 of the raw policy outputs.
 pub fn action_rate(action: &[f32], last_action: &[f32]) -> f32 {
     action.iter().zip(last_action).map(|(now, last)| (now - last).powi(2)).sum()
@@ -93,6 +134,29 @@ mod tests {
         close(action_rate(&[1.0, 2.0], &[0.5, 2.5]), 0.5);
         // 1 - 2*0.5 + 0 = 0; 3 - 2*1 + 1 = 2 -> 4
         close(smoothness(&[1.0, 3.0], &[0.5, 1.0], &[0.0, 1.0]), 4.0);
+        close(torques(&[3.0, -4.0]), 25.0);
+        // soft limits [-1, 1] and [0, 2]: 1.5 is 0.5 over, -0.5 is 0.5 under
+        close(dof_pos_limits(&[1.5, -0.5, 0.3], &[[-1.0, 1.0], [0.0, 2.0], [0.0, 2.0]]), 1.0);
+    }
+
+    #[test]
+    fn feet_air_time_pays_at_touch_down_as_legged_gym() {
+        let dt = 0.02;
+        let (mut air, mut last) = ([0.0f32; 4], [true; 4]);
+        let moving = [0.5, 0.0];
+        // Foot 0 lifts for 40 steps (0.8 s); the others stay down.
+        let mut total = 0.0;
+        for step in 0..41 {
+            let contact = [step == 40, true, true, true];
+            total += feet_air_time(&mut air, &mut last, contact, moving, dt);
+        }
+        // Step 0 still counts as contact (filtered with the last contact); the air time then grows for
+        // steps 1..=39 and is paid at step 40 (39 + 1 steps of 0.02 s = 0.8 s).
+        close(total, 0.8 - 0.5);
+        assert_eq!(air, [0.0; 4]);
+        // No pay without a planar command.
+        let (mut air, mut last) = ([0.3f32, 0.0, 0.0, 0.0], [false; 4]);
+        close(feet_air_time(&mut air, &mut last, [true; 4], [0.05, 0.0], dt), 0.0);
     }
 }
 
@@ -120,11 +184,10 @@ pub struct StepQuantities<'a> {
     pub foot_speed: [f32; 4],
     /// Actions the action terms apply to (nominal in stage 1, residual in stage 2): now, t-1, t-2.
     pub actions: [&'a [f32]; 3],
-    /// Whether the step ended in a termination (not a time-out).
-    pub terminated: bool,
 }
 
-/// The weighted sum of Table I (R_nom) without the dt factor, and its two tracking terms.
+/// The weighted sum of Table I (R_nom) without the dt factor and without the termination term (added
+/// by the caller after the optional clipping at zero, as legged_gym does), and its two tracking terms.
 pub fn nominal_reward(weights: &crate::config::RewardConfig, step: &StepQuantities, dt: f32) -> (f32, f32, f32) {
     let sigma = weights.tracking_sigma;
     let lin = weights.tracking_lin_vel
@@ -138,8 +201,7 @@ pub fn nominal_reward(weights: &crate::config::RewardConfig, step: &StepQuantiti
         + weights.base_height * base_height(step.base_z, step.mean_terrain_height, weights.base_height_target)
         + weights.foot_clearance * foot_clearance(step.foot_z, step.foot_speed, weights.foot_clearance_target)
         + weights.action_rate * action_rate(action, last)
-        + weights.smoothness * smoothness(action, last, before)
-        + if step.terminated { weights.termination } else { 0.0 };
+        + weights.smoothness * smoothness(action, last, before);
     (lin + ang + penalties, lin, ang)
 }
 

@@ -40,6 +40,7 @@ pub struct RobotWorld {
     foot_links: Vec<usize>,
     foot_offsets: Vec<Vector>,
     robot_colliders: Vec<ColliderHandle>,
+    link_colliders: Vec<Vec<ColliderHandle>>,
     base_mass: MassProperties,
 }
 
@@ -99,6 +100,7 @@ impl RobotWorld {
 
         let mut links = Vec::new();
         let mut parents = Vec::new();
+        let mut link_colliders = Vec::new();
         for (index, link) in robot.links.iter().enumerate() {
             let mut mass = MassProperties::new(vec3(link.com), link.mass, vec3(link.inertia));
             for foot in robot.feet.iter().filter(|foot| foot.link == link.name) {
@@ -106,9 +108,13 @@ impl RobotWorld {
                 mass += MassProperties::new(vec3(foot.offset), foot.mass, Vector::splat(inertia));
             }
             let body = world.insert_body(RigidBodyBuilder::dynamic().can_sleep(false).additional_mass_properties(mass));
+            let mut own = Vec::new();
             for shape in &link.colliders {
-                robot_colliders.push(world.insert_collider(collider_for(shape), Some(body)));
+                let handle = world.insert_collider(collider_for(shape), Some(body));
+                robot_colliders.push(handle);
+                own.push(handle);
             }
+            link_colliders.push(own);
             let parent = robot.parent_index(index);
             let parent_body = parent.map_or(base, |parent_index: usize| links[parent_index]);
             let joint = RevoluteJointBuilder::new(vec3(link.joint.axis))
@@ -145,6 +151,7 @@ impl RobotWorld {
             foot_links,
             foot_offsets,
             robot_colliders,
+            link_colliders,
             base_mass,
         };
         let q0 = robot.default_joint_positions();
@@ -266,6 +273,17 @@ impl RobotWorld {
             forces[foot] = impulse / dt;
         }
         forces
+    }
+
+    /// Normal contact force on link `link`'s own colliders (its foot excluded) from the last step, N.
+    pub fn link_contact_force(&self, link: usize, dt: f32) -> f32 {
+        let impulse: f32 = self.link_colliders[link]
+            .iter()
+            .map(|handle| {
+                self.world.narrow_phase.contact_pairs_with(*handle).map(|pair| pair.total_impulse_magnitude()).sum::<f32>()
+            })
+            .sum();
+        impulse / dt
     }
 
     /// Whether the trunk touches the ground.

@@ -6,10 +6,8 @@ use crate::config::EnvConfig;
 use crate::env::{Env, EnvShared, EnvSlices, EpisodeReport};
 use crate::error::{EnvError, Result};
 use crate::layout::{ObservationLayout, Stage, NUM_JOINTS};
-use crate::observations::scan_points;
 use crate::robot::RobotDescription;
 use crate::terrain::Terrain;
-use crate::thermal::{ThermalModel, ThermalParams};
 
 /// The outputs of a step, one row per env, contiguous (row-major).
 #[derive(Debug, Clone, Default)]
@@ -56,19 +54,7 @@ impl VecEnv {
             return Err(EnvError::InvalidRobot(format!("expected {NUM_JOINTS} joints, found {}", robot.num_joints())));
         }
         let terrain = Terrain::build(&config.terrain)?;
-        let ground_shape = terrain.collider_shape();
-        let layout = ObservationLayout::new(config.stage);
-        let thermal_params = config.thermal.params.clone().unwrap_or_else(ThermalParams::a1);
-        let shared = EnvShared {
-            thermal_model: ThermalModel::new(thermal_params),
-            q0: robot.default_joint_positions(),
-            scan_points: scan_points(),
-            layout,
-            config,
-            robot,
-            terrain,
-            ground_shape,
-        };
+        let shared = EnvShared::new(config, robot, terrain);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
             .build()

@@ -145,7 +145,8 @@ pub fn save(
     Ok(final_path)
 }
 
-fn list(root: &Path) -> Vec<PathBuf> {
+/// Checkpoint folders under `folder`, oldest first.
+pub fn list(root: &Path) -> Vec<PathBuf> {
     let mut paths: Vec<PathBuf> = fs::read_dir(root)
         .map(|entries| {
             entries
@@ -171,20 +172,50 @@ fn prune(root: &Path, keep: usize) -> Result<()> {
 /// Loads and verifies one checkpoint folder.
 pub fn load(path: &Path) -> Result<Checkpoint> {
     let meta_path = path.join("meta.json");
-    let text = fs::read(&meta_path).map_err(io_error(&meta_path))?;
-    let meta: CheckpointMeta =
-        serde_json::from_slice(&text).map_err(|error| bad(&meta_path, format!("bad metadata: {error}")))?;
+    let meta_bytes = fs::read(&meta_path).map_err(io_error(&meta_path))?;
     let weights_path = path.join("weights.safetensors");
     let weights = fs::read(&weights_path).map_err(io_error(&weights_path))?;
-    let digest = hex(&Sha256::digest(&weights));
+    from_parts(path, &meta_bytes, &weights)
+}
+
+/// Parses and verifies a checkpoint from the bytes of its `meta.json` and `weights.safetensors`
+/// (`path` names it in errors).
+pub fn from_parts(path: &Path, meta_bytes: &[u8], weights: &[u8]) -> Result<Checkpoint> {
+    let meta_path = path.join("meta.json");
+    let meta: CheckpointMeta =
+        serde_json::from_slice(meta_bytes).map_err(|error| bad(&meta_path, format!("bad metadata: {error}")))?;
+    let weights_path = path.join("weights.safetensors");
+    let digest = hex(&Sha256::digest(weights));
     if digest != meta.weights_sha256 {
         return Err(bad(
             &weights_path,
             format!("checksum mismatch (truncated or corrupted): {digest} != {}", meta.weights_sha256),
         ));
     }
-    let tensors = from_safetensors(&weights, &weights_path)?;
+    let tensors = from_safetensors(weights, &weights_path)?;
     Ok(Checkpoint { path: path.to_path_buf(), meta, tensors })
+}
+
+/// Writes the acting part of a nominal checkpoint (actor, encoder, std; no critic, estimator
+/// training heads or optimiser moments) to `out` as a checkpoint folder that `load` reads: what is
+/// shipped as a default policy.
+pub fn export_policy(source: &Checkpoint, out: &Path) -> Result<PathBuf> {
+    let keep = |name: &str| {
+        name.starts_with("net.actor.") || name.starts_with("net.encoder.") || name == "net.std"
+    };
+    let tensors: BTreeMap<String, PlainTensor> =
+        source.tensors.iter().filter(|(name, _)| keep(name)).map(|(name, tensor)| (name.clone(), tensor.clone())).collect();
+    if !tensors.keys().any(|name| name.starts_with("net.actor.")) {
+        return Err(bad(&source.path, "no actor tensors: not a nominal checkpoint"));
+    }
+    fs::create_dir_all(out).map_err(io_error(out))?;
+    let weights = to_safetensors(&tensors)?;
+    let mut meta = source.meta.clone();
+    meta.weights_sha256 = hex(&Sha256::digest(&weights));
+    write_synced(&out.join("weights.safetensors"), &weights)?;
+    let text = serde_json::to_vec_pretty(&meta).map_err(|error| bad(out, error.to_string()))?;
+    write_synced(&out.join("meta.json"), &text)?;
+    Ok(out.to_path_buf())
 }
 
 /// The newest good checkpoint of a run (bad ones are reported with their path and skipped).

@@ -126,6 +126,8 @@ pub struct TrainConfig {
     pub budget: BudgetConfig,
     /// Residual stage settings.
     pub residual: ResidualConfig,
+    /// The actor protocol (straggler rule, heartbeats, caps).
+    pub remote: crate::remote::RemoteConfig,
 }
 
 impl Default for TrainConfig {
@@ -139,6 +141,8 @@ impl TrainConfig {
     pub fn laptop() -> Self {
         let mut env = EnvConfig { num_envs: 512, ..EnvConfig::default() };
         env.terrain.kind = TerrainKind::Grid;
+        // rsl_rl's init_at_random_ep_len (legged_gym and HIMLoco train with it).
+        env.randomization.random_initial_episode_step = true;
         Self {
             seed: 1,
             threads: 0,
@@ -153,6 +157,7 @@ impl TrainConfig {
             curriculum: CurriculumConfig::default(),
             budget: BudgetConfig::default(),
             residual: ResidualConfig::default(),
+            remote: crate::remote::RemoteConfig::default(),
         }
     }
 
@@ -183,6 +188,50 @@ impl TrainConfig {
         config
     }
 
+    /// legged_gym's A1 flat recipe as the MuJoCo + rsl_rl peer runs it (issue 5's like-for-like run):
+    /// base velocity observed (48-value frame, no estimator), the critic on the same frame, Kp 20 /
+    /// Kd 0.5, legged_gym's flat rewards with the total clipped at zero, friction and pushes only,
+    /// commands U[-1, 1] on all three axes without a curriculum, termination on trunk, hip or thigh
+    /// contact and tilt beyond 60 degrees.
+    pub fn legged_gym_flat() -> Self {
+        let mut config = Self::laptop();
+        config.run_dir = PathBuf::from("runs/legged_gym_flat");
+        let env = &mut config.env;
+        env.terrain.kind = TerrainKind::Flat;
+        env.control.kp = 20.0;
+        env.control.kd = 0.5;
+        env.commands.lin_vel_x = [-1.0, 1.0];
+        env.commands.lin_vel_y = [-1.0, 1.0];
+        env.commands.ang_vel_yaw = [-1.0, 1.0];
+        env.observations.base_lin_vel = true;
+        env.observations.privileged_critic = false;
+        env.observations.estimator = false;
+        let randomization = &mut env.randomization;
+        randomization.com_shift_m = 0.0;
+        randomization.added_mass_kg = [0.0, 0.0];
+        randomization.external_force_n = 0.0;
+        env.termination.contact_links = vec!["hip".into(), "thigh".into()];
+        env.termination.max_tilt_rad = 60f32.to_radians();
+        env.rewards = thermoloco_envs::config::RewardConfig {
+            orientation: 0.0,
+            termination: 0.0,
+            base_height: 0.0,
+            foot_clearance: 0.0,
+            smoothness: 0.0,
+            torques: -2e-4,
+            feet_air_time: 1.0,
+            collision: -1.0,
+            dof_pos_limits: -10.0,
+            only_positive: true,
+            ..Default::default()
+        };
+        config.him.enabled = false;
+        config.curriculum.terrain = false;
+        config.curriculum.commands = false;
+        config.checkpoint_every = 10;
+        config
+    }
+
     /// A tiny configuration for tests: few envs, small grid, short budget.
     pub fn smoke() -> Self {
         let mut config = Self::laptop();
@@ -207,8 +256,9 @@ impl TrainConfig {
             "laptop" => Ok(Self::laptop()),
             "paper" => Ok(Self::paper()),
             "flat" => Ok(Self::flat()),
+            "legged_gym_flat" => Ok(Self::legged_gym_flat()),
             "smoke" => Ok(Self::smoke()),
-            other => Err(invalid("preset", format!("unknown preset `{other}` (laptop, flat, paper, smoke)"))),
+            other => Err(invalid("preset", format!("unknown preset `{other}` (laptop, flat, legged_gym_flat, paper, smoke)"))),
         }
     }
 
@@ -279,9 +329,13 @@ impl TrainConfig {
         if self.him.prototypes == 0 || self.him.sinkhorn_iterations == 0 {
             return Err(invalid("him.prototypes", "prototypes and Sinkhorn iterations must be at least 1"));
         }
+        if self.him.enabled && !self.env.observations.estimator {
+            return Err(invalid("him.enabled", "the actor has no estimator inputs (env.observations.estimator = false)"));
+        }
         if self.checkpoint_every == 0 || self.keep_checkpoints == 0 {
             return Err(invalid("checkpoint_every", "checkpoint interval and count must be at least 1"));
         }
+        self.remote.validate()?;
         if self.device != "cpu" && self.device != "cuda" {
             return Err(invalid("device", format!("`{}` is neither cpu nor cuda", self.device)));
         }
@@ -295,7 +349,7 @@ mod tests {
 
     #[test]
     fn presets_validate_and_translate_budgets() {
-        for name in ["laptop", "flat", "paper", "smoke"] {
+        for name in ["laptop", "flat", "legged_gym_flat", "paper", "smoke"] {
             TrainConfig::preset(name).unwrap().validate().unwrap();
         }
         let paper = TrainConfig::paper();

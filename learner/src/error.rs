@@ -48,6 +48,12 @@ pub enum LearnerError {
     /// The rollout worker failed.
     #[error(transparent)]
     Actor(#[from] thermoloco_actor::ActorError),
+    /// The actor protocol refused something.
+    #[error(transparent)]
+    Remote(#[from] crate::remote::RemoteError),
+    /// Networking failed (bind, connect, an RPC).
+    #[error("transport: {0}")]
+    Transport(String),
 }
 
 /// Shorthand result type of the learner crate.

@@ -61,12 +61,13 @@ pub fn load_policy(path: &Path) -> Result<(NominalPolicy, crate::TrainConfig)> {
     if config.env.stage == Stage::Residual {
         return Err(invalid("policy", "the walking check runs nominal policies; this is a residual checkpoint"));
     }
-    let layout = thermoloco_envs::ObservationLayout::new(config.env.stage);
+    let layout = config.env.layout();
     let shape = PolicyShape {
         frame_size: layout.frame_size,
         history_size: layout.history_size,
         encoder_hidden: config.networks.encoder_hidden.clone(),
         actor_hidden: config.networks.actor_hidden.clone(),
+        estimator: layout.actor_block("v_hat").is_some(),
     };
     let tensors = found
         .tensors
@@ -135,6 +136,61 @@ pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCh
         passed: mean_speed_error < 0.1 && terminations == 0 && upright_fraction >= 1.0,
         check: check.clone(),
     })
+}
+
+/// One checkpoint of a run and its walking check.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepRow {
+    /// Checkpoint folder.
+    pub checkpoint: String,
+    /// Iterations completed at the checkpoint.
+    pub iteration: usize,
+    /// Samples collected at the checkpoint.
+    pub samples: u64,
+    /// Training wall time at the checkpoint, s.
+    pub wall_time_s: f64,
+    /// The walking check's result.
+    pub report: WalkReport,
+}
+
+/// Runs the walking check on every `stride`-th checkpoint of a run, oldest first, up to the first
+/// that passes (or on all of them with `all`): when the run first walked, in wall time and samples.
+pub fn sweep(
+    run_dir: &Path,
+    check: &WalkCheck,
+    all: bool,
+    stride: usize,
+    mut progress: impl FnMut(&SweepRow),
+) -> Result<Vec<SweepRow>> {
+    let mut rows = Vec::new();
+    for path in checkpoint::list(&checkpoint::folder(run_dir)).into_iter().step_by(stride.max(1)) {
+        let (policy, trained) = match load_policy(&path) {
+            Ok(loaded) => loaded,
+            Err(error) => {
+                tracing::warn!(path = %path.display(), %error, "skipping unusable checkpoint");
+                continue;
+            }
+        };
+        let meta = checkpoint::load(&path)?.meta;
+        let report = walk(&policy, &trained, check)?;
+        let passed = report.passed;
+        let row = SweepRow {
+            checkpoint: path.display().to_string(),
+            iteration: meta.iteration,
+            samples: meta.samples,
+            wall_time_s: meta.wall_time_s,
+            report,
+        };
+        progress(&row);
+        rows.push(row);
+        if passed && !all {
+            break;
+        }
+    }
+    if rows.is_empty() {
+        return Err(invalid("run_dir", format!("no usable checkpoint under {}", run_dir.display())));
+    }
+    Ok(rows)
 }
 
 /// Drives calibration scenarios with a trained nominal policy (acting with its mean).

@@ -12,6 +12,8 @@ pub mod eval;
 pub mod him;
 pub mod networks;
 pub mod pipeline;
+pub mod remote;
+pub mod source;
 pub mod ppo;
 pub mod returns;
 pub mod runner;

@@ -5,8 +5,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
-use thermoloco_learner::pipeline::{self, StageKind};
 use thermoloco_learner::{IterationLog, Runner, TrainConfig};
+
+mod cli_train;
 
 /// Thermal-aware quadruped locomotion training.
 #[derive(Parser, Debug)]
@@ -18,8 +19,17 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Train a pipeline (resumes from the run folder's newest good checkpoint).
+    /// Train a pipeline (resumes from the run folder's newest good checkpoint): the learner and
+    /// local actors sized to this machine's cores, talking gRPC over loopback.
     Train(TrainArgs),
+    /// Run the learner alone, serving actors (`thermoloco-actor --learner URL`) on `--listen`.
+    Learner {
+        /// Address to listen on, e.g. 0.0.0.0:50051 (port 0: any free port; the bound address is printed).
+        #[arg(long, default_value = "0.0.0.0:50051")]
+        listen: String,
+        #[command(flatten)]
+        train: TrainArgs,
+    },
     /// Configuration tools.
     Config {
         #[command(subcommand)]
@@ -41,6 +51,16 @@ enum Command {
     Eval {
         #[command(subcommand)]
         command: EvalCommand,
+    },
+    /// Writes the acting part of a nominal checkpoint (actor, encoder, std) as a small checkpoint
+    /// folder, the form shipped in policies/.
+    Export {
+        /// Checkpoint folder.
+        #[arg(long)]
+        policy: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Benchmarks.
     Bench {
@@ -72,10 +92,50 @@ enum EvalCommand {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// The walking check on a run's checkpoints, oldest first, up to the first that passes: when a
+    /// run first walked (wall time, samples).
+    Sweep {
+        /// Run folder (its checkpoints/ are checked).
+        #[arg(long)]
+        run_dir: PathBuf,
+        /// Robots.
+        #[arg(long, default_value_t = 64)]
+        robots: usize,
+        /// Forward command, m/s.
+        #[arg(long, default_value_t = 0.5)]
+        speed: f32,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Check every checkpoint instead of stopping at the first pass.
+        #[arg(long)]
+        all: bool,
+        /// Check every this many checkpoints.
+        #[arg(long, default_value_t = 1)]
+        stride: usize,
+        /// Where to write the JSON rows.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand, Debug)]
 enum BenchCommand {
+    /// Samples/s and MB/s the learner takes in from synthetic actors over loopback gRPC.
+    Ingest {
+        /// Synthetic actors.
+        #[arg(long, default_value_t = 8)]
+        actors: usize,
+        /// Envs per actor.
+        #[arg(long, default_value_t = 64)]
+        envs: usize,
+        /// Rollouts timed.
+        #[arg(long, default_value_t = 20)]
+        rounds: usize,
+        /// Where to write the JSON report.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Samples/s of one full PPO update at 512 x 24 and 4096 x 24 (and the estimator's own cost).
     Ppo {
         /// Where to write the JSON report.
@@ -129,9 +189,9 @@ fn rsl_rl_samples_per_s(python: &str, envs: usize, threads: i32) -> anyhow::Resu
     value["samples_per_s"].as_f64().context("no samples_per_s from rsl_rl")
 }
 
-#[derive(Parser, Debug)]
-struct TrainArgs {
-    /// Preset: laptop, paper or smoke.
+#[derive(clap::Args, Debug)]
+pub(crate) struct TrainArgs {
+    /// Preset: laptop, flat, legged_gym_flat, paper or smoke.
     #[arg(long, default_value = "laptop")]
     preset: String,
     /// TOML config (replaces the preset).
@@ -170,6 +230,16 @@ struct TrainArgs {
     /// Checkpoints kept (overrides the preset; keep them all to find when a run first walks).
     #[arg(long)]
     keep_checkpoints: Option<usize>,
+    /// Step the envs inside the learner process instead of over gRPC (the reference of the
+    /// transport benchmark).
+    #[arg(long)]
+    in_process: bool,
+    /// Bearer token actors must present (default for `train`: a random one shared with the local actors).
+    #[arg(long, env = "THERMOLOCO_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// File holding the bearer token (a Docker secret, say).
+    #[arg(long, env = "THERMOLOCO_TOKEN_FILE")]
+    token_file: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -185,7 +255,7 @@ enum ConfigCommand {
     },
 }
 
-fn load_config(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<TrainConfig> {
+pub(crate) fn load_config(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<TrainConfig> {
     match path {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -195,7 +265,7 @@ fn load_config(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<TrainConf
     }
 }
 
-fn print_progress(metrics: &mut std::fs::File, runner: &Runner, log: &IterationLog) {
+pub(crate) fn print_progress(metrics: &mut std::fs::File, runner: &Runner, log: &IterationLog) {
     let frac = log.track_lin_frac.map_or("-".to_string(), |value| format!("{value:.3}"));
     println!(
         "{} it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | std {:.2} | lr {:.2e}",
@@ -207,64 +277,10 @@ fn print_progress(metrics: &mut std::fs::File, runner: &Runner, log: &IterationL
     }
 }
 
-fn train(args: TrainArgs) -> anyhow::Result<()> {
-    let mut config = load_config(&args.preset, &args.config)?;
-    if let Some(run_dir) = args.run_dir {
-        config.run_dir = run_dir;
-    }
-    if let Some(device) = args.device {
-        config.device = device;
-    }
-    if let Some(envs) = args.envs {
-        config.env.num_envs = envs;
-    }
-    if let Some(every) = args.checkpoint_every {
-        config.checkpoint_every = every;
-    }
-    if let Some(keep) = args.keep_checkpoints {
-        config.keep_checkpoints = keep;
-    }
-    config.validate()?;
-    std::fs::create_dir_all(&config.run_dir).with_context(|| format!("cannot create {}", config.run_dir.display()))?;
-    let metrics_path = config.run_dir.join("metrics.jsonl");
-    let mut metrics = std::fs::OpenOptions::new().create(true).append(true).open(&metrics_path)?;
-    let mut progress = |runner: &Runner, log: &IterationLog| print_progress(&mut metrics, runner, log);
-    let kind = match args.stage.as_str() {
-        "all" => {
-            println!("training the pipeline (nominal, residual, mtp, mtp fine-tuning) in {}", config.run_dir.display());
-            pipeline::run_all(&config, &mut progress)?;
-            return Ok(());
-        }
-        "nominal" => StageKind::Nominal,
-        "residual" => StageKind::Residual,
-        "mtp" if args.mtp_finetune => StageKind::MtpFinetune,
-        "mtp" => StageKind::Mtp,
-        other => bail!("unknown stage `{other}` (nominal, residual, mtp, all)"),
-    };
-    if args.mtp_finetune && kind != StageKind::MtpFinetune {
-        bail!("--mtp-finetune needs --stage mtp");
-    }
-    let mut config = pipeline::stage_config(&config, kind);
-    if let Some(path) = &args.nominal {
-        config.residual.nominal_checkpoint = Some(path.clone());
-    }
-    println!(
-        "training {} stage: {} envs x {} steps = {} samples/iteration, run folder {}",
-        config.env.stage.name(),
-        config.env.num_envs,
-        config.ppo.steps_per_env,
-        config.samples_per_iteration(),
-        config.run_dir.display()
-    );
-    let path = pipeline::run_stage(config, args.init_from.as_deref(), args.iterations, args.fresh, &mut progress)?;
-    println!("final checkpoint {}", path.display());
-    Ok(())
-}
-
 fn config_check(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<()> {
     let config = load_config(preset, path)?;
     config.validate()?;
-    let layout = thermoloco_envs::ObservationLayout::new(config.env.stage);
+    let layout = config.env.layout();
     let per_sample = 4 * (layout.history_size + 2 * layout.critic_size + 2 * 12 + 6);
     let rollout_bytes = config.samples_per_iteration() as usize * per_sample;
     // 15 KB per env world (BENCHMARKS.md) plus the shared terrain grid.
@@ -349,14 +365,52 @@ fn eval_walk(
     Ok(())
 }
 
+fn eval_sweep(
+    run_dir: &std::path::Path,
+    robots: usize,
+    speed: f32,
+    seed: u64,
+    all: bool,
+    stride: usize,
+    json: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    if robots == 0 || stride == 0 {
+        bail!("--robots and --stride must be at least 1");
+    }
+    let check = thermoloco_learner::eval::WalkCheck { robots, speed, seed, ..Default::default() };
+    let rows = thermoloco_learner::eval::sweep(run_dir, &check, all, stride, |row| {
+        println!(
+            "iteration {:>6} | {:>9} samples | {:>7.0} s | speed error {:.3} m/s | mean speed {:.3} m/s | terminations {} | upright {:.3} | {}",
+            row.iteration,
+            row.samples,
+            row.wall_time_s,
+            row.report.mean_speed_error,
+            row.report.mean_speed,
+            row.report.terminations,
+            row.report.upright_fraction,
+            if row.report.passed { "PASS" } else { "fail" }
+        );
+    })?;
+    match rows.iter().find(|row| row.report.passed) {
+        Some(row) => println!("first pass: iteration {} at {:.0} s, {} samples", row.iteration, row.wall_time_s, row.samples),
+        None => println!("no checkpoint passes the walking check"),
+    }
+    if let Some(path) = json {
+        let text = serde_json::to_string_pretty(&rows)?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
     match cli.command {
-        Command::Train(args) => train(args),
+        Command::Train(args) => cli_train::train(args, None),
+        Command::Learner { listen, train } => cli_train::train(train, Some(listen)),
         Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(&preset, &config),
         Command::Calibrate { policy, trials, json } => {
             let (loaded, _) = thermoloco_learner::eval::load_policy(&policy)?;
@@ -370,6 +424,27 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Eval { command: EvalCommand::Walk { policy, robots, speed, seed, terrain, json } } => {
             eval_walk(&policy, robots, speed, seed, &terrain, json.as_deref())
+        }
+        Command::Eval { command: EvalCommand::Sweep { run_dir, robots, speed, seed, all, stride, json } } => {
+            eval_sweep(&run_dir, robots, speed, seed, all, stride, json.as_deref())
+        }
+        Command::Export { policy, out } => {
+            let source = thermoloco_learner::checkpoint::load(&policy)?;
+            let path = thermoloco_learner::checkpoint::export_policy(&source, &out)?;
+            println!("wrote {} (iteration {}, {} samples)", path.display(), source.meta.iteration, source.meta.samples);
+            Ok(())
+        }
+        Command::Bench { command: BenchCommand::Ingest { actors, envs, rounds, json } } => {
+            if actors == 0 || envs == 0 || rounds == 0 {
+                bail!("--actors, --envs and --rounds must be at least 1");
+            }
+            let report = thermoloco_learner::remote::bench::run(&TrainConfig::laptop(), actors, envs, rounds)?;
+            let text = serde_json::to_string_pretty(&report)?;
+            println!("{text}");
+            if let Some(path) = json {
+                std::fs::write(&path, &text).with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            Ok(())
         }
         Command::Bench { command: BenchCommand::Ppo { json, envs, threads, compare_rsl_rl, python } } => {
             bench_ppo(&json, &envs, threads, compare_rsl_rl.then_some(python.as_str()))

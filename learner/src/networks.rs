@@ -122,10 +122,14 @@ impl NominalNetworks {
         (velocity, latent)
     }
 
-    /// Action means on histories [B, H] (newest frame first); the estimate enters detached.
+    /// Action means on histories [B, H] (newest frame first); the estimate enters detached (without
+    /// an estimator the actor sees the newest frame only).
     pub fn action_mean(&self, histories: &Tensor) -> Tensor {
-        let (velocity, latent) = self.encode(histories);
         let frame = histories.narrow(1, 0, self.sizes.policy.frame_size as i64);
+        if !self.sizes.policy.estimator {
+            return self.actor.forward(&frame);
+        }
+        let (velocity, latent) = self.encode(histories);
         let input = Tensor::cat(&[frame, velocity.detach(), latent.detach()], 1);
         self.actor.forward(&input)
     }
@@ -139,7 +143,8 @@ impl NominalNetworks {
     pub fn policy_tensors(&self) -> NamedTensors {
         let mut tensors = BTreeMap::new();
         for (name, tensor) in self.vs.variables() {
-            if name.starts_with("actor.") || name.starts_with("encoder.") || name == "std" {
+            let encoder = name.starts_with("encoder.") && self.sizes.policy.estimator;
+            if name.starts_with("actor.") || encoder || name == "std" {
                 tensors.insert(name, to_plain(&tensor));
             }
         }
@@ -256,7 +261,7 @@ impl ActorCritic for NominalNetworks {
         is_policy_parameter(name)
     }
     fn estimator(&self) -> Option<&NominalNetworks> {
-        Some(self)
+        self.sizes.policy.estimator.then_some(self)
     }
 }
 

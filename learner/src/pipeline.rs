@@ -3,12 +3,14 @@
 //! (terrain curriculum with R_nom, then fine-tuning with R_th on nearly flat ground).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use thermoloco_envs::terrain::TerrainKind;
 use thermoloco_envs::Stage;
 
-use crate::checkpoint;
+use crate::checkpoint::{self, Checkpoint};
 use crate::error::Result;
+use crate::remote::{Hub, HubSlot};
 use crate::runner::{IterationLog, Runner};
 use crate::weights;
 use crate::TrainConfig;
@@ -61,13 +63,46 @@ pub fn stage_config(base: &TrainConfig, kind: StageKind) -> TrainConfig {
     config
 }
 
-/// Trains one stage in `config.run_dir` (resuming from its newest good checkpoint unless `fresh`;
-/// a fresh run starts from `init_from`'s weights when given) and returns its final checkpoint.
+/// Where a pipeline's rollouts come from.
+#[derive(Clone)]
+pub enum Rollouts {
+    /// Envs stepped in the learner's process (tests, benchmarks).
+    InProcess,
+    /// Actors over gRPC; each stage installs its hub in the slot the service answers from.
+    Remote(Arc<HubSlot>),
+}
+
+fn make_runner(config: TrainConfig, resume: Option<Checkpoint>, rollouts: &Rollouts) -> Result<Runner> {
+    match rollouts {
+        Rollouts::InProcess => Runner::new(config, resume),
+        Rollouts::Remote(slot) => {
+            config.validate()?;
+            let hub = Hub::for_stage(&config);
+            slot.install(hub.clone());
+            Runner::with_hub(config, resume, hub)
+        }
+    }
+}
+
+/// Trains one stage in process; see [`run_stage_with`].
 pub fn run_stage(
     config: TrainConfig,
     init_from: Option<&Path>,
     iterations: Option<usize>,
     fresh: bool,
+    progress: impl FnMut(&Runner, &IterationLog),
+) -> Result<PathBuf> {
+    run_stage_with(config, init_from, iterations, fresh, &Rollouts::InProcess, progress)
+}
+
+/// Trains one stage in `config.run_dir` (resuming from its newest good checkpoint unless `fresh`;
+/// a fresh run starts from `init_from`'s weights when given) and returns its final checkpoint.
+pub fn run_stage_with(
+    config: TrainConfig,
+    init_from: Option<&Path>,
+    iterations: Option<usize>,
+    fresh: bool,
+    rollouts: &Rollouts,
     mut progress: impl FnMut(&Runner, &IterationLog),
 ) -> Result<PathBuf> {
     config.validate()?;
@@ -77,7 +112,7 @@ pub fn run_stage(
     }
     let total = iterations.unwrap_or_else(|| config.stage_iterations());
     let resuming = resume.is_some();
-    let mut runner = Runner::new(config, resume)?;
+    let mut runner = make_runner(config, resume, rollouts)?;
     if let (Some(path), false) = (init_from, resuming) {
         let source = checkpoint::load(path)?;
         weights::restore_networks(runner.networks.actor_critic(), &source.tensors)?;
@@ -93,21 +128,26 @@ pub fn run_stage(
     runner.save_checkpoint()
 }
 
+/// The whole pipeline in process; see [`run_all_with`].
+pub fn run_all(base: &TrainConfig, progress: impl FnMut(&Runner, &IterationLog)) -> Result<()> {
+    run_all_with(base, &Rollouts::InProcess, progress)
+}
+
 /// The whole pipeline in `base.run_dir/<stage>/`; each stage resumes where it stopped.
-pub fn run_all(base: &TrainConfig, mut progress: impl FnMut(&Runner, &IterationLog)) -> Result<()> {
+pub fn run_all_with(base: &TrainConfig, rollouts: &Rollouts, mut progress: impl FnMut(&Runner, &IterationLog)) -> Result<()> {
     let folder = |kind: StageKind| base.run_dir.join(kind.name());
     let mut nominal = stage_config(base, StageKind::Nominal);
     nominal.run_dir = folder(StageKind::Nominal);
-    let nominal_final = run_stage(nominal, None, None, false, &mut progress)?;
+    let nominal_final = run_stage_with(nominal, None, None, false, rollouts, &mut progress)?;
     let mut residual = stage_config(base, StageKind::Residual);
     residual.run_dir = folder(StageKind::Residual);
     residual.residual.nominal_checkpoint = Some(nominal_final);
-    run_stage(residual, None, None, false, &mut progress)?;
+    run_stage_with(residual, None, None, false, rollouts, &mut progress)?;
     let mut mtp = stage_config(base, StageKind::Mtp);
     mtp.run_dir = folder(StageKind::Mtp);
-    let mtp_final = run_stage(mtp, None, None, false, &mut progress)?;
+    let mtp_final = run_stage_with(mtp, None, None, false, rollouts, &mut progress)?;
     let mut finetune = stage_config(base, StageKind::MtpFinetune);
     finetune.run_dir = folder(StageKind::MtpFinetune);
-    run_stage(finetune, Some(&mtp_final), None, false, &mut progress)?;
+    run_stage_with(finetune, Some(&mtp_final), None, false, rollouts, &mut progress)?;
     Ok(())
 }

@@ -1,14 +1,16 @@
 //! The training loop, a short sequence of named steps as in rsl_rl's `OnPolicyRunner.learn`:
 //! broadcast weights, collect, compute returns, update, curricula, log, checkpoint.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tch::{Device, Tensor};
-use thermoloco_actor::{NamedTensors, NominalPolicy, PolicyShape, ResidualPolicy, Rollout, RolloutWorker};
-use thermoloco_envs::{EnvConfig, EpisodeReport, Stage, VecEnv};
+use thermoloco_actor::{NamedTensors, NominalPolicy, PolicyShape, Rollout, RolloutWorker};
+use thermoloco_envs::terrain::Terrain;
+use thermoloco_envs::{EnvConfig, EpisodeReport, ObservationLayout, Stage, VecEnv};
 
 use crate::checkpoint::{self, Checkpoint, CheckpointMeta};
 use crate::config::TrainConfig;
@@ -16,7 +18,9 @@ use crate::curriculum::{track_lin_frac, CurriculumContext, CurriculumState};
 use crate::error::{invalid, Result};
 use crate::networks::{ActorCritic, NetworkSizes, NominalNetworks, ResidualNetworks, ResidualSizes};
 use crate::ppo::{Batch, EstimatorColumns, Ppo, UpdateStats};
+use crate::remote::Hub;
 use crate::returns;
+use crate::source::{GatherStats, RolloutSource};
 use crate::weights;
 
 /// What one iteration reports.
@@ -52,6 +56,8 @@ pub struct IterationLog {
     pub action_std: f32,
     /// Losses.
     pub update: UpdateStats,
+    /// How the rollouts were gathered from remote actors (zeros in process).
+    pub gather: GatherStats,
 }
 
 /// The trainable networks of a stage.
@@ -95,8 +101,8 @@ pub struct Runner {
     pub networks: StageNetworks,
     /// PPO state.
     pub ppo: Ppo,
-    /// The in-process rollout source.
-    pub worker: RolloutWorker,
+    /// Where rollouts come from.
+    pub source: RolloutSource,
     /// Curricula.
     pub curriculum: CurriculumState,
     /// Iterations completed.
@@ -126,6 +132,7 @@ pub fn network_sizes(config: &TrainConfig, layout: &thermoloco_envs::Observation
             history_size: layout.history_size,
             encoder_hidden: config.networks.encoder_hidden.clone(),
             actor_hidden: config.networks.actor_hidden.clone(),
+            estimator: layout.actor_block("v_hat").is_some(),
         },
         critic_input: layout.critic_size,
         critic_hidden: config.networks.critic_hidden.clone(),
@@ -139,13 +146,13 @@ pub fn network_sizes(config: &TrainConfig, layout: &thermoloco_envs::Observation
 /// checkpoint being resumed (its `frozen.` tensors) or from `residual.nominal_checkpoint`.
 fn build_networks(
     config: &TrainConfig,
-    envs: &VecEnv,
+    layout: &ObservationLayout,
     device: Device,
     resume: Option<&Checkpoint>,
 ) -> Result<StageNetworks> {
     if config.env.stage != Stage::Residual {
         return Ok(StageNetworks::Nominal(NominalNetworks::new(
-            network_sizes(config, envs.layout()),
+            network_sizes(config, layout),
             config.ppo.initial_std,
             device,
         )));
@@ -169,12 +176,13 @@ fn build_networks(
                 .collect()
         }
     };
-    let layout = envs.layout();
+    // The frozen nominal of stage 2 always has the HIM encoder (eq. 5 needs its latent).
     let shape = PolicyShape {
         frame_size: layout.frame_size,
         history_size: layout.history_size,
         encoder_hidden: config.networks.encoder_hidden.clone(),
         actor_hidden: config.networks.actor_hidden.clone(),
+        estimator: true,
     };
     let frozen = NominalPolicy::from_tensors(shape, &frozen_tensors)?;
     let sizes = ResidualSizes {
@@ -192,24 +200,51 @@ fn env_seed(config: &TrainConfig, iteration: usize) -> u64 {
     config.seed.wrapping_mul(1_000_003).wrapping_add(iteration as u64)
 }
 
+/// Initial terrain levels of remote envs: U{0..=max_initial_level}, drawn by the learner.
+fn initial_levels(config: &TrainConfig, num_levels: usize) -> Vec<usize> {
+    use rand::Rng;
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x1e7e15);
+    let max_level = config.env.terrain.max_initial_level.min(num_levels.saturating_sub(1));
+    (0..config.env.num_envs).map(|_| rng.random_range(0..=max_level)).collect()
+}
+
 impl Runner {
-    /// A fresh run, or the resumption of `checkpoint`.
+    /// A fresh run, or the resumption of `checkpoint`, with envs stepped in this process.
     pub fn new(config: TrainConfig, checkpoint: Option<Checkpoint>) -> Result<Self> {
+        Self::build(config, checkpoint, None)
+    }
+
+    /// A fresh or resumed run whose rollouts come from the actors behind `hub`.
+    pub fn with_hub(config: TrainConfig, checkpoint: Option<Checkpoint>, hub: Arc<Hub>) -> Result<Self> {
+        Self::build(config, checkpoint, Some(hub))
+    }
+
+    fn build(config: TrainConfig, checkpoint: Option<Checkpoint>, hub: Option<Arc<Hub>>) -> Result<Self> {
         config.validate()?;
         let threads = config.resolved_threads();
         tch::set_num_threads(threads as i32);
         tch::manual_seed(config.seed as i64);
         let device = device_of(&config.device)?;
         let iteration = checkpoint.as_ref().map_or(0, |checkpoint| checkpoint.meta.iteration);
-        let env_config = EnvConfig { seed: env_seed(&config, iteration), ..config.env.clone() };
-        let envs = VecEnv::new(env_config, threads)?;
-        let layout = envs.layout().clone();
+        let layout = config.env.layout();
+        let (source, num_levels, terrain_levels) = match hub {
+            None => {
+                let env_config = EnvConfig { seed: env_seed(&config, iteration), ..config.env.clone() };
+                let envs = VecEnv::new(env_config, threads)?;
+                let (levels, count) = (envs.terrain_levels(), envs.terrain().num_levels());
+                (RolloutSource::Local(RolloutWorker::new(envs, config.seed)), count, levels)
+            }
+            Some(hub) => {
+                let count = Terrain::build(&config.env.terrain)?.num_levels();
+                (RolloutSource::Remote(hub), count, initial_levels(&config, count))
+            }
+        };
         let columns = EstimatorColumns {
             privileged_frame: (3, layout.frame_size as i64),
             velocity: layout.critic_block("base_lin_vel").map(|(offset, _)| offset as i64).unwrap_or(45),
         };
         let context = CurriculumContext {
-            num_levels: envs.terrain().num_levels(),
+            num_levels,
             tile_size_m: config.env.terrain.tile_size_m,
             episode_length_s: config.env.sim.episode_length_s,
             max_episode_steps: config.env.max_episode_steps(),
@@ -217,16 +252,16 @@ impl Runner {
         };
         let commands = &config.env.commands;
         let mut curriculum = CurriculumState {
-            terrain_levels: envs.terrain_levels(),
+            terrain_levels,
             lin_vel_x: commands.lin_vel_x,
             lin_vel_y: commands.lin_vel_y,
             ang_vel_yaw: commands.ang_vel_yaw,
             steps_since_command_update: 0,
         };
-        let networks = build_networks(&config, &envs, device, checkpoint.as_ref())?;
+        let networks = build_networks(&config, &layout, device, checkpoint.as_ref())?;
         let mut ppo = Ppo::new(config.ppo.clone(), config.him.clone(), networks.actor_critic());
         let (mut samples, mut wall_time_s) = (0, 0.0);
-        let mut worker = RolloutWorker::new(envs, config.seed);
+        let mut source = source;
         if let Some(checkpoint) = checkpoint {
             weights::restore(networks.actor_critic(), &mut ppo, &checkpoint.tensors)?;
             ppo.learning_rate = checkpoint.meta.learning_rate;
@@ -235,23 +270,19 @@ impl Runner {
             curriculum = checkpoint.meta.curriculum.clone();
             samples = checkpoint.meta.samples;
             wall_time_s = checkpoint.meta.wall_time_s;
-            Self::apply_curriculum(&mut worker.envs, &curriculum)?;
+            source.apply_curriculum(&curriculum, true)?;
         }
-        Ok(Self { config, networks, ppo, worker, curriculum, iteration, samples, wall_time_s, columns, context })
+        Ok(Self { config, networks, ppo, source, curriculum, iteration, samples, wall_time_s, columns, context })
     }
 
-    fn apply_curriculum(envs: &mut VecEnv, curriculum: &CurriculumState) -> Result<()> {
-        envs.set_command_ranges(curriculum.lin_vel_x, curriculum.lin_vel_y, curriculum.ang_vel_yaw)?;
-        envs.set_terrain_levels(&curriculum.terrain_levels)?;
-        envs.reset_all();
-        Ok(())
-    }
-
-    /// Rebuilds and resets every env as a resume does (so a straight run can match a resumed one).
+    /// Rebuilds and resets every local env as a resume does (so a straight run can match a resumed
+    /// one); remote actors keep their envs.
     pub fn reset_envs(&mut self) -> Result<()> {
-        let env_config = EnvConfig { seed: env_seed(&self.config, self.iteration), ..self.config.env.clone() };
-        self.worker.envs = VecEnv::new(env_config, self.config.resolved_threads())?;
-        Self::apply_curriculum(&mut self.worker.envs, &self.curriculum)
+        if let RolloutSource::Local(worker) = &mut self.source {
+            let env_config = EnvConfig { seed: env_seed(&self.config, self.iteration), ..self.config.env.clone() };
+            worker.envs = VecEnv::new(env_config, self.config.resolved_threads())?;
+        }
+        self.source.apply_curriculum(&self.curriculum, true)
     }
 
     /// The nominal policy actors run, built from the current weights (nominal and MTP stages).
@@ -261,28 +292,6 @@ impl Runner {
             .nominal()
             .ok_or_else(|| invalid("env.stage", "the residual stage has no trainable nominal policy"))?;
         Ok(NominalPolicy::from_tensors(networks.sizes.policy.clone(), &networks.policy_tensors())?)
-    }
-
-    fn collect(&mut self) -> Result<Rollout> {
-        let steps = self.config.ppo.steps_per_env;
-        match &self.networks {
-            StageNetworks::Nominal(_) => {
-                let policy = self.export_policy()?;
-                Ok(self.worker.collect(&policy, steps, false)?)
-            }
-            StageNetworks::Residual { frozen, networks, .. } => {
-                let layout = self.worker.envs.layout();
-                let (latent_offset, _) = layout.actor_block("latent").expect("the residual layout has a latent block");
-                let policy = ResidualPolicy::from_tensors(
-                    frozen.clone(),
-                    networks.sizes.input,
-                    latent_offset,
-                    &networks.sizes.actor_hidden,
-                    &networks.policy_tensors(),
-                )?;
-                Ok(self.worker.collect_residual(&policy, steps, false)?)
-            }
-        }
     }
 
     /// Runs `iterations` iterations, calling `progress` after each.
@@ -298,8 +307,9 @@ impl Runner {
     pub fn iterate(&mut self) -> Result<IterationLog> {
         let started = Instant::now();
         let seed = self.config.seed ^ ((self.iteration as u64 + 1) << 24);
-        self.worker.reseed(seed);
-        let rollout = self.collect()?;
+        self.source.reseed(seed);
+        let steps = self.config.ppo.steps_per_env;
+        let (rollout, gather) = self.source.collect(&self.networks, steps, self.iteration as u64, &self.curriculum)?;
         let collect_s = started.elapsed().as_secs_f64();
         let batch = self.compute_returns(&rollout);
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xb47c4);
@@ -309,7 +319,7 @@ impl Runner {
         self.samples += (rollout.steps * rollout.envs) as u64;
         let elapsed = started.elapsed().as_secs_f64();
         self.wall_time_s += elapsed;
-        let log = self.summarise(&rollout, update, collect_s, elapsed);
+        let log = self.summarise(&rollout, update, gather, collect_s, elapsed);
         if self.iteration % self.config.checkpoint_every == 0 {
             self.save_checkpoint()?;
         }
@@ -366,13 +376,17 @@ impl Runner {
         let mut rules = self.config.curriculum.clone();
         rules.terrain &= grid;
         self.curriculum.update(&rules, &self.context, reports, env_steps, rng);
-        let envs = &mut self.worker.envs;
-        envs.set_terrain_levels(&self.curriculum.terrain_levels)?;
-        envs.set_command_ranges(self.curriculum.lin_vel_x, self.curriculum.lin_vel_y, self.curriculum.ang_vel_yaw)?;
-        Ok(())
+        self.source.apply_curriculum(&self.curriculum, false)
     }
 
-    fn summarise(&self, rollout: &Rollout, update: UpdateStats, collect_s: f64, elapsed: f64) -> IterationLog {
+    fn summarise(
+        &self,
+        rollout: &Rollout,
+        update: UpdateStats,
+        gather: GatherStats,
+        collect_s: f64,
+        elapsed: f64,
+    ) -> IterationLog {
         let reports = &rollout.reports;
         let mean = |values: Vec<f32>| (!values.is_empty()).then(|| values.iter().sum::<f32>() / values.len() as f32);
         IterationLog {
@@ -391,6 +405,7 @@ impl Runner {
             lin_vel_x: self.curriculum.lin_vel_x,
             action_std: rollout.std.iter().sum::<f32>() / rollout.std.len().max(1) as f32,
             update,
+            gather,
         }
     }
 

@@ -1,0 +1,267 @@
+//! The actor process's loop: register with the learner, follow its policy stream, collect each
+//! rollout with the pure-Rust policy on a blocking thread, stream it back in chunks; heartbeats on
+//! the side. A lost learner is retried with exponential backoff and a fresh registration; a
+//! shutdown request lets the rollout in progress finish and be sent first (drain).
+
+use std::time::Duration;
+
+use thermoloco_envs::{EnvConfig, ObservationLayout, Stage, VecEnv};
+use thermoloco_proto::v1::learner_client::LearnerClient;
+use thermoloco_proto::v1::{HeartbeatRequest, PolicyRequest, PolicyUpdate, RegisterReply, RegisterRequest};
+use thermoloco_proto::{decode_any_f32, v1::Tensor as WireTensor};
+use tokio::sync::watch;
+use tonic::metadata::MetadataValue;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{Channel, Endpoint};
+
+use crate::error::{ActorError, Result};
+use crate::mlp::{NamedTensors, Tensor};
+use crate::policy::{NominalPolicy, PolicyShape, ResidualPolicy};
+use crate::rollout::RolloutWorker;
+use crate::wire::{self, ChunkHeader};
+
+/// How an actor finds and talks to its learner.
+#[derive(Debug, Clone)]
+pub struct ActorOptions {
+    /// Learner URL, e.g. `http://127.0.0.1:50051`.
+    pub learner_url: String,
+    /// Shared-secret bearer token.
+    pub token: String,
+    /// Name in the learner's logs.
+    pub name: String,
+    /// Envs to offer.
+    pub num_envs: usize,
+    /// Threads stepping the envs.
+    pub threads: usize,
+    /// Longest wait between reconnection attempts.
+    pub max_backoff: Duration,
+}
+
+type Client = LearnerClient<InterceptedService<Channel, Bearer>>;
+
+/// Adds `authorization: Bearer TOKEN` to every request.
+#[derive(Clone)]
+pub struct Bearer(MetadataValue<tonic::metadata::Ascii>);
+
+impl tonic::service::Interceptor for Bearer {
+    fn call(&mut self, mut request: tonic::Request<()>) -> std::result::Result<tonic::Request<()>, tonic::Status> {
+        request.metadata_mut().insert("authorization", self.0.clone());
+        Ok(request)
+    }
+}
+
+/// Why a session ended.
+enum SessionEnd {
+    /// Shutdown was requested and the rollout in progress was sent.
+    Shutdown,
+    /// The learner went away or forgot the session; register again.
+    Lost(String),
+}
+
+/// A client for `url` that sends `token`; message limits of `max_bytes`.
+pub async fn connect(url: &str, token: &str, max_bytes: usize) -> Result<Client> {
+    let endpoint = Endpoint::from_shared(url.to_string())
+        .map_err(|error| ActorError::Transport(format!("bad learner url `{url}`: {error}")))?
+        .connect_timeout(Duration::from_secs(2))
+        .initial_stream_window_size(8 * 1024 * 1024)
+        .initial_connection_window_size(16 * 1024 * 1024)
+        .http2_keep_alive_interval(Duration::from_secs(5))
+        .keep_alive_timeout(Duration::from_secs(5));
+    let channel = endpoint.connect().await.map_err(|error| ActorError::Transport(format!("{url}: {error}")))?;
+    let value: MetadataValue<_> = format!("Bearer {token}")
+        .parse()
+        .map_err(|_| ActorError::Transport("the token is not valid ASCII metadata".into()))?;
+    Ok(LearnerClient::with_interceptor(channel, Bearer(value))
+        .max_decoding_message_size(max_bytes)
+        .max_encoding_message_size(max_bytes))
+}
+
+/// Runs the actor until `shutdown` turns true; reconnects and re-registers by itself.
+pub async fn run(options: ActorOptions, mut shutdown: watch::Receiver<bool>) -> Result<()> {
+    let mut backoff = Duration::from_millis(100);
+    loop {
+        if *shutdown.borrow() {
+            return Ok(());
+        }
+        match session(&options, &mut shutdown, &mut backoff).await {
+            Ok(SessionEnd::Shutdown) => return Ok(()),
+            Ok(SessionEnd::Lost(reason)) => tracing::warn!(%reason, "lost the learner; registering again"),
+            Err(error) => tracing::warn!(%error, backoff_ms = backoff.as_millis() as u64, "learner unavailable"),
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(backoff) => {}
+            _ = shutdown.changed() => {}
+        }
+        backoff = (backoff * 2).min(options.max_backoff);
+    }
+}
+
+fn named_tensors(tensors: &[WireTensor]) -> Result<NamedTensors> {
+    let mut named = NamedTensors::new();
+    for tensor in tensors {
+        let (shape, values) = decode_any_f32(tensor)?;
+        named.insert(tensor.name.clone(), Tensor { shape, values });
+    }
+    Ok(named)
+}
+
+fn sizes(values: &[u32]) -> Vec<usize> {
+    values.iter().map(|value| *value as usize).collect()
+}
+
+/// The policy of one update: nominal (nominal and MTP stages) or residual on the frozen nominal.
+enum ActingPolicy {
+    Nominal(NominalPolicy),
+    Residual(ResidualPolicy),
+}
+
+fn build_policy(
+    reply: &RegisterReply,
+    layout: &ObservationLayout,
+    update: &PolicyUpdate,
+    frozen: &mut Option<NominalPolicy>,
+) -> Result<ActingPolicy> {
+    let shape = |estimator: bool| PolicyShape {
+        frame_size: layout.frame_size,
+        history_size: layout.history_size,
+        encoder_hidden: sizes(&reply.encoder_hidden),
+        actor_hidden: sizes(&reply.actor_hidden),
+        estimator,
+    };
+    let tensors = named_tensors(&update.tensors)?;
+    if layout.stage != Stage::Residual {
+        return Ok(ActingPolicy::Nominal(NominalPolicy::from_tensors(
+            shape(layout.actor_block("v_hat").is_some()),
+            &tensors,
+        )?));
+    }
+    if !update.frozen.is_empty() {
+        *frozen = Some(NominalPolicy::from_tensors(shape(true), &named_tensors(&update.frozen)?)?);
+    }
+    let nominal = frozen.clone().ok_or(ActorError::BadReply {
+        field: "frozen",
+        reason: "the residual stage's first update carries no frozen nominal".into(),
+    })?;
+    let (latent_offset, _) = layout.actor_block("latent").expect("the residual layout has a latent block");
+    Ok(ActingPolicy::Residual(ResidualPolicy::from_tensors(
+        nominal,
+        layout.actor_size,
+        latent_offset,
+        &sizes(&reply.residual_hidden),
+        &tensors,
+    )?))
+}
+
+fn apply_curriculum(envs: &mut VecEnv, update: &PolicyUpdate) -> Result<()> {
+    let levels: Vec<usize> = update.terrain_levels.iter().map(|level| *level as usize).collect();
+    if levels.len() != envs.num_envs() {
+        return Err(ActorError::BadReply {
+            field: "terrain_levels",
+            reason: format!("{} levels for {} envs", levels.len(), envs.num_envs()),
+        });
+    }
+    envs.set_terrain_levels(&levels)?;
+    let commands = update.commands.clone().unwrap_or_default();
+    envs.set_command_ranges(
+        [commands.lin_vel_x_low, commands.lin_vel_x_high],
+        [commands.lin_vel_y_low, commands.lin_vel_y_high],
+        [commands.ang_vel_yaw_low, commands.ang_vel_yaw_high],
+    )?;
+    Ok(())
+}
+
+async fn session(options: &ActorOptions, shutdown: &mut watch::Receiver<bool>, backoff: &mut Duration) -> Result<SessionEnd> {
+    let limit = 64 * 1024 * 1024;
+    let mut client = connect(&options.learner_url, &options.token, limit).await?;
+    let request = RegisterRequest {
+        actor_name: options.name.clone(),
+        build_version: env!("CARGO_PKG_VERSION").to_string(),
+        num_envs: options.num_envs as u32,
+    };
+    let reply = client.register(request).await?.into_inner();
+    *backoff = Duration::from_millis(100);
+    let env_config: EnvConfig = serde_json::from_str(&reply.env_config_json)
+        .map_err(|error| ActorError::BadReply { field: "env_config_json", reason: error.to_string() })?;
+    let layout = env_config.layout();
+    let threads = options.threads;
+    let envs = tokio::task::spawn_blocking(move || VecEnv::new(env_config, threads))
+        .await
+        .map_err(|error| ActorError::Transport(error.to_string()))??;
+    let mut worker = Some(RolloutWorker::new(envs, reply.seed));
+    tracing::info!(session = reply.session, envs = reply.env_ids.len(), stage = %reply.stage, "registered");
+    let (lost_sender, mut lost) = watch::channel(None::<String>);
+    let heartbeat = tokio::spawn(heartbeats(client.clone(), reply.session, reply.heartbeat_interval_ms, lost_sender));
+    let end = follow_policies(&mut client, &reply, &layout, &mut worker, shutdown, &mut lost).await;
+    heartbeat.abort();
+    end
+}
+
+async fn heartbeats(mut client: Client, session: u64, interval_ms: u32, lost: watch::Sender<Option<String>>) {
+    let mut ticker = tokio::time::interval(Duration::from_millis(u64::from(interval_ms.max(50))));
+    loop {
+        ticker.tick().await;
+        if let Err(status) = client.heartbeat(HeartbeatRequest { session }).await {
+            if status.code() == tonic::Code::NotFound || status.code() == tonic::Code::Unauthenticated {
+                let _ = lost.send(Some(status.message().to_string()));
+                return;
+            }
+            tracing::debug!(%status, "heartbeat failed");
+        }
+    }
+}
+
+async fn follow_policies(
+    client: &mut Client,
+    reply: &RegisterReply,
+    layout: &ObservationLayout,
+    worker: &mut Option<RolloutWorker>,
+    shutdown: &mut watch::Receiver<bool>,
+    lost: &mut watch::Receiver<Option<String>>,
+) -> Result<SessionEnd> {
+    let mut stream = client.policies(PolicyRequest { session: reply.session }).await?.into_inner();
+    let mut frozen = None;
+    loop {
+        let update = tokio::select! {
+            message = stream.message() => message?,
+            _ = shutdown.changed() => return Ok(SessionEnd::Shutdown),
+            _ = lost.changed() => return Ok(SessionEnd::Lost(lost.borrow().clone().unwrap_or_default())),
+        };
+        let Some(update) = update else {
+            return Ok(SessionEnd::Lost("the policy stream ended".into()));
+        };
+        let policy = build_policy(reply, layout, &update, &mut frozen)?;
+        let mut owned = worker.take().expect("the worker is back after each rollout");
+        apply_curriculum(&mut owned.envs, &update)?;
+        let steps = reply.steps_per_env as usize;
+        let (owned, rollout) = tokio::task::spawn_blocking(move || {
+            let rollout = match &policy {
+                ActingPolicy::Nominal(policy) => owned.collect(policy, steps, false),
+                ActingPolicy::Residual(policy) => owned.collect_residual(policy, steps, false),
+            };
+            (owned, rollout)
+        })
+        .await
+        .map_err(|error| ActorError::Transport(error.to_string()))?;
+        let mut owned = owned;
+        let rollout = rollout?;
+        let header = ChunkHeader {
+            session: reply.session,
+            policy_version: update.version,
+            send_histories: update.send_histories,
+            env_ids: reply.env_ids.clone(),
+        };
+        let chunks = wire::encode(&rollout, layout, &header, reply.max_message_bytes as usize);
+        match client.rollouts(tokio_stream::iter(chunks)).await {
+            Ok(ack) => {
+                let ack = ack.into_inner();
+                tracing::debug!(version = update.version, accepted = ack.accepted, rejected = ack.rejected, reasons = ?ack.reasons, "rollout sent");
+            }
+            Err(status) => tracing::warn!(%status, version = update.version, "rollout refused"),
+        }
+        owned.envs.drain_reports();
+        *worker = Some(owned);
+        if *shutdown.borrow() {
+            return Ok(SessionEnd::Shutdown);
+        }
+    }
+}

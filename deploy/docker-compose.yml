@@ -1,0 +1,51 @@
+# A thermoloco cluster: one learner, N actors (`docker-compose up --scale actor=N`).
+# Images: `bash deploy/build-images.sh`. Token: put a shared secret in deploy/token.txt.
+# The training config is deploy/config/train.toml; checkpoints live in the `checkpoints` volume, so a
+# restarted learner resumes from its last one and the actors reconnect by themselves.
+version: "3.7"
+
+services:
+  learner:
+    image: thermoloco-learner:${THERMOLOCO_IMAGE_TAG:-dev}
+    command:
+      - learner
+      - --listen
+      - 0.0.0.0:50051
+      - --config
+      - /config/train.toml
+      - --run-dir
+      - /data/run
+      - --token-file
+      - /run/secrets/thermoloco_token
+    environment:
+      - RUST_LOG=${RUST_LOG:-info}
+    volumes:
+      - checkpoints:/data
+      - ./config:/config:ro
+    secrets:
+      - thermoloco_token
+    restart: unless-stopped
+
+  actor:
+    image: thermoloco-actor:${THERMOLOCO_IMAGE_TAG:-dev}
+    command:
+      - --learner
+      - http://learner:50051
+      - --token-file
+      - /run/secrets/thermoloco_token
+      - --envs
+      - "${THERMOLOCO_ACTOR_ENVS:-128}"
+    environment:
+      - RUST_LOG=${RUST_LOG:-info}
+    secrets:
+      - thermoloco_token
+    depends_on:
+      - learner
+    restart: unless-stopped
+
+secrets:
+  thermoloco_token:
+    file: ${THERMOLOCO_TOKEN_FILE:-./token.txt}
+
+volumes:
+  checkpoints:

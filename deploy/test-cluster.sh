@@ -1,0 +1,72 @@
+#!/usr/bin/env bash
+# The compose cluster suite: builds the images, brings up a learner and 2 actors, trains 3
+# iterations, kills one actor container in the middle of an iteration and checks that training goes
+# on and the actor rejoins, restarts the learner container and checks that it resumes from its
+# checkpoint and the actors reconnect by themselves, then tears everything down.
+set -euo pipefail
+cd "$(dirname "$0")"
+project=thermoloco-suite
+work=$(mktemp -d)
+export THERMOLOCO_TOKEN_FILE=$work/token.txt
+head -c 24 /dev/urandom | od -An -tx1 | tr -d ' \n' > "$THERMOLOCO_TOKEN_FILE"
+export THERMOLOCO_ACTOR_ENVS=8
+compose() { docker-compose -p "$project" -f docker-compose.yml -f "$work/override.yml" "$@"; }
+cat > "$work/train.toml" <<'TOML'
+run_dir = "/data/run"
+threads = 1
+checkpoint_every = 1
+[env]
+num_envs = 16
+[env.terrain]
+kind = "flat"
+[ppo]
+steps_per_env = 8
+[curriculum]
+terrain = false
+[remote]
+deadline_s = 5.0
+heartbeat_interval_ms = 200
+heartbeat_timeout_s = 2.0
+TOML
+cat > "$work/override.yml" <<YAML
+version: "3.7"
+services:
+  learner:
+    volumes:
+      - $work/train.toml:/config/train.toml:ro
+YAML
+cleanup() { compose down -v >/dev/null 2>&1 || true; rm -rf "$work"; }
+trap cleanup EXIT
+
+bash build-images.sh
+compose up -d --scale actor=2
+
+iterations() { compose exec -T learner sh -c 'cat /data/run/metrics.jsonl 2>/dev/null | wc -l' | tr -d '\r '; }
+actors_of_last() { compose exec -T learner sh -c 'tail -n 1 /data/run/metrics.jsonl' | sed -n 's/.*"actors":\([0-9]*\).*/\1/p'; }
+wait_until() { # description, seconds, condition...
+    local what=$1 limit=$2; shift 2
+    for _ in $(seq 1 $((limit * 2))); do
+        if "$@"; then return 0; fi
+        sleep 0.5
+    done
+    echo "FAILED: $what"; compose logs --tail 50; exit 1
+}
+at_least() { [ "$(iterations)" -ge "$1" ]; }
+both_actors() { [ "$(actors_of_last)" = "2" ]; }
+
+wait_until "3 iterations" 180 at_least 3
+echo "ok: 3 iterations"
+victim=$(compose ps -q actor | head -n 1)
+before=$(iterations)
+docker kill "$victim" >/dev/null
+wait_until "training after the actor kill" 60 at_least $((before + 2))
+echo "ok: training goes on without the killed actor"
+compose up -d --scale actor=2 >/dev/null
+wait_until "the actor rejoining" 60 both_actors
+echo "ok: the actor rejoined"
+before=$(iterations)
+compose restart learner >/dev/null
+wait_until "the resumed learner" 120 at_least $((before + 2))
+compose logs learner | grep -q "resuming" || { echo "FAILED: the learner did not resume from a checkpoint"; exit 1; }
+wait_until "the actors reconnecting" 60 both_actors
+echo "ok: the learner resumed and the actors reconnected"

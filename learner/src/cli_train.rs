@@ -1,0 +1,154 @@
+//! `thermoloco train` and `thermoloco learner`: the configuration from the command line, then the
+//! pipeline with its rollouts from actors over gRPC. `train` also starts local actors sized to the
+//! machine's cores on loopback (single-machine mode is the cluster's code path); `learner` waits for
+//! remote ones.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use rand::Rng;
+use thermoloco_actor::client::{self, ActorOptions};
+use thermoloco_learner::pipeline::{self, Rollouts, StageKind};
+use thermoloco_learner::remote::{service, HubSlot};
+use thermoloco_learner::{IterationLog, Runner, TrainConfig};
+
+use crate::{load_config, print_progress, TrainArgs};
+
+fn configure(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
+    let mut config = load_config(&args.preset, &args.config)?;
+    if let Some(run_dir) = &args.run_dir {
+        config.run_dir = run_dir.clone();
+    }
+    if let Some(device) = &args.device {
+        config.device = device.clone();
+    }
+    if let Some(envs) = args.envs {
+        config.env.num_envs = envs;
+    }
+    if let Some(every) = args.checkpoint_every {
+        config.checkpoint_every = every;
+    }
+    if let Some(keep) = args.keep_checkpoints {
+        config.keep_checkpoints = keep;
+    }
+    config.validate()?;
+    Ok(config)
+}
+
+fn token(args: &TrainArgs, required: bool) -> anyhow::Result<String> {
+    if let Some(path) = &args.token_file {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read --token-file {}", path.display()))?;
+        return Ok(text.trim().to_string());
+    }
+    if let Some(token) = &args.token {
+        return Ok(token.clone());
+    }
+    if required {
+        bail!("the learner needs a token: --token, THERMOLOCO_TOKEN or --token-file");
+    }
+    let mut rng = rand::rng();
+    Ok((0..32).map(|_| format!("{:x}", rng.random_range(0..16u8))).collect())
+}
+
+/// The stage (or `None` for the whole pipeline) the arguments ask for.
+fn stage_kind(args: &TrainArgs) -> anyhow::Result<Option<StageKind>> {
+    let kind = match args.stage.as_str() {
+        "all" => return Ok(None),
+        "nominal" => StageKind::Nominal,
+        "residual" => StageKind::Residual,
+        "mtp" if args.mtp_finetune => StageKind::MtpFinetune,
+        "mtp" => StageKind::Mtp,
+        other => bail!("unknown stage `{other}` (nominal, residual, mtp, all)"),
+    };
+    if args.mtp_finetune && kind != StageKind::MtpFinetune {
+        bail!("--mtp-finetune needs --stage mtp");
+    }
+    Ok(Some(kind))
+}
+
+fn run_pipeline(args: &TrainArgs, config: &TrainConfig, rollouts: &Rollouts) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&config.run_dir).with_context(|| format!("cannot create {}", config.run_dir.display()))?;
+    let metrics_path = config.run_dir.join("metrics.jsonl");
+    let mut metrics = std::fs::OpenOptions::new().create(true).append(true).open(&metrics_path)?;
+    let mut progress = |runner: &Runner, log: &IterationLog| print_progress(&mut metrics, runner, log);
+    let Some(kind) = stage_kind(args)? else {
+        println!("training the pipeline (nominal, residual, mtp, mtp fine-tuning) in {}", config.run_dir.display());
+        pipeline::run_all_with(config, rollouts, &mut progress)?;
+        return Ok(());
+    };
+    let mut config = pipeline::stage_config(config, kind);
+    if let Some(path) = &args.nominal {
+        config.residual.nominal_checkpoint = Some(path.clone());
+    }
+    println!(
+        "training {} stage: {} envs x {} steps = {} samples/iteration, run folder {}",
+        config.env.stage.name(),
+        config.env.num_envs,
+        config.ppo.steps_per_env,
+        config.samples_per_iteration(),
+        config.run_dir.display()
+    );
+    let path =
+        pipeline::run_stage_with(config, args.init_from.as_deref(), args.iterations, args.fresh, rollouts, &mut progress)?;
+    println!("final checkpoint {}", path.display());
+    Ok(())
+}
+
+/// Local actors for this machine: one per 8 cores, the envs and threads split evenly.
+fn local_actors(config: &TrainConfig, url: &str, token: &str) -> Vec<ActorOptions> {
+    let cores = config.resolved_threads();
+    let actors = (cores / 8).max(1);
+    // Offer more envs than any stage has: the learner assigns what it trains.
+    let offer = 1 << 24;
+    (0..actors)
+        .map(|index| ActorOptions {
+            learner_url: url.to_string(),
+            token: token.to_string(),
+            name: format!("local-{index}"),
+            num_envs: if index + 1 == actors { offer } else { config.env.num_envs.div_ceil(actors) },
+            threads: (cores / actors).max(1),
+            max_backoff: Duration::from_secs(1),
+        })
+        .collect()
+}
+
+/// Trains with rollouts over gRPC: on `listen` for remote actors (`thermoloco learner`), or on a
+/// loopback port with local actors (`thermoloco train`); `--in-process` skips the transport.
+pub fn train(args: TrainArgs, listen: Option<String>) -> anyhow::Result<()> {
+    let config = configure(&args)?;
+    if args.in_process {
+        return run_pipeline(&args, &config, &Rollouts::InProcess);
+    }
+    let token = token(&args, listen.is_some())?;
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let address = listen.clone().unwrap_or_else(|| "127.0.0.1:0".into());
+    let listener = runtime
+        .block_on(tokio::net::TcpListener::bind(&address))
+        .with_context(|| format!("cannot listen on {address}"))?;
+    let bound = listener.local_addr()?;
+    println!("learner listening on {bound}");
+    let slot = Arc::new(HubSlot::default());
+    let (stop, stopped) = tokio::sync::watch::channel(false);
+    let mut server_stop = stopped.clone();
+    let server = runtime.spawn(service::serve(listener, slot.clone(), token.clone(), config.remote.max_message_bytes, async move {
+        let _ = server_stop.wait_for(|stop| *stop).await;
+    }));
+    let mut actors = Vec::new();
+    if listen.is_none() {
+        for options in local_actors(&config, &format!("http://{bound}"), &token) {
+            actors.push(runtime.spawn(client::run(options, stopped.clone())));
+        }
+    }
+    let result = run_pipeline(&args, &config, &Rollouts::Remote(slot));
+    let _ = stop.send(true);
+    runtime.block_on(async {
+        for actor in actors {
+            let _ = tokio::time::timeout(Duration::from_secs(5), actor).await;
+        }
+        let _ = tokio::time::timeout(Duration::from_secs(5), server).await;
+    });
+    runtime.shutdown_timeout(Duration::from_secs(1));
+    result
+}
+

@@ -1,0 +1,10 @@
+//! Generates the thermoloco.v1 messages and services with a vendored protoc (no system install).
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let protoc = protoc_bin_vendored::protoc_bin_path()?;
+    // SAFETY: build scripts are single-threaded; prost-build reads PROTOC from the environment.
+    unsafe { std::env::set_var("PROTOC", protoc) };
+    println!("cargo:rerun-if-changed=thermoloco.proto");
+    tonic_prost_build::configure().bytes(".thermoloco.v1.Tensor.data").compile_protos(&["thermoloco.proto"], &["."])?;
+    Ok(())
+}
