@@ -56,7 +56,7 @@ pub struct WalkReport {
 
 /// Loads the nominal policy of a checkpoint folder.
 pub fn load_policy(path: &Path) -> Result<(NominalPolicy, crate::TrainConfig)> {
-    let found = checkpoint::load(path)?;
+    let found = crate::policies::load(path)?;
     let config = found.meta.config.clone();
     if config.env.stage == Stage::Residual {
         return Err(invalid("policy", "the walking check runs nominal policies; this is a residual checkpoint"));

@@ -12,6 +12,7 @@ pub mod eval;
 pub mod him;
 pub mod networks;
 pub mod pipeline;
+pub mod policies;
 pub mod remote;
 pub mod source;
 pub mod ppo;

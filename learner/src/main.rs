@@ -53,7 +53,7 @@ enum Command {
         command: EvalCommand,
     },
     /// Writes the acting part of a nominal checkpoint (actor, encoder, std) as a small checkpoint
-    /// folder, the form shipped in policies/.
+    /// folder, the form shipped in learner/policies/.
     Export {
         /// Checkpoint folder.
         #[arg(long)]
@@ -73,7 +73,7 @@ enum Command {
 enum EvalCommand {
     /// The walking check: robots standing on flat ground, commanded forward for 20 s.
     Walk {
-        /// Checkpoint folder of a nominal (or MTP) policy.
+        /// Checkpoint folder of a nominal (or MTP) policy, or `default` (the shipped policy).
         #[arg(long)]
         policy: PathBuf,
         /// Robots.

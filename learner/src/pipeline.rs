@@ -114,7 +114,7 @@ pub fn run_stage_with(
     let resuming = resume.is_some();
     let mut runner = make_runner(config, resume, rollouts)?;
     if let (Some(path), false) = (init_from, resuming) {
-        let source = checkpoint::load(path)?;
+        let source = crate::policies::load(path)?;
         weights::restore_networks(runner.networks.actor_critic(), &source.tensors)?;
         tracing::info!(path = %path.display(), "initialised the networks");
     }

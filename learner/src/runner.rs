@@ -167,7 +167,7 @@ fn build_networks(
             let path = config.residual.nominal_checkpoint.as_ref().ok_or_else(|| {
                 invalid("residual.nominal_checkpoint", "the residual stage needs a nominal checkpoint")
             })?;
-            let nominal = checkpoint::load(path)?;
+            let nominal = crate::policies::load(path)?;
             nominal
                 .tensors
                 .iter()
