@@ -7,7 +7,7 @@ PYTHON ?= python3
 TORCH_VERSION := 2.11.0
 TORCH_CACHE ?= $(HOME)/.cache/thermoloco/torch-$(TORCH_VERSION)
 
-.PHONY: setup train test test-unit test-slow bench bench-ppo demo fmt clippy
+.PHONY: setup train test test-unit test-slow test-cluster bench bench-ppo demo fmt clippy
 
 ## libtorch for tch 0.24: torch==2.11.0 from PyPI (the CUDA 13.0 build; CPU by default), installed
 ## once per machine into $(TORCH_CACHE) and reused by every clone.
@@ -28,8 +28,8 @@ train: setup
 demo:
 	$(CARGO) run --release -p thermoloco-envs --example stand
 
-## Every test: unit tests, then the slower suites (minutes).
-test: setup test-unit test-slow
+## Every test: unit tests, then the slower suites (minutes), then the docker-compose cluster suite.
+test: setup test-unit test-slow test-cluster
 
 test-unit: setup
 	$(CARGO) test --release --workspace --exclude thermoloco-tests
@@ -38,6 +38,11 @@ test-unit: setup
 test-slow: setup
 	$(CARGO) build --release --bins
 	$(CARGO) test --release -p thermoloco-tests -- --test-threads=1
+
+## The cluster suite: images from host binaries (base image made locally once), a learner and 2 actor
+## containers; kill an actor, restart the learner, check training goes on and resumes.
+test-cluster: setup
+	bash deploy/test-cluster.sh
 
 BENCH_VENV ?= target/bench-venv
 

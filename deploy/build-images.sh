@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Builds the learner and actor images from binaries built on this host (no toolchain in the images).
-# The learner image carries only the libtorch libraries the `thermoloco` binary links (CPU: without
-# `--features cuda` libtorch_cuda is not linked; see README for the CUDA variant); the actor image
-# holds one static-ish binary and no libtorch.
+# The learner image carries only the libraries of the torch wheel that `ldd` shows the `thermoloco`
+# binary loading: without `--features cuda` libtorch_cuda is not linked, but the cu130 wheel's
+# libtorch_cpu itself needs libcudart and libcupti (profiler), so those two come along (see README for
+# the CUDA variant). The actor image holds one binary and no libtorch.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/base-image.sh
@@ -12,10 +13,16 @@ rm -rf "$stage"
 mkdir -p "$stage/learner/lib" "$stage/actor"
 strip -o "$stage/learner/thermoloco" target/release/thermoloco
 strip -o "$stage/actor/thermoloco-actor" target/release/thermoloco-actor
-torch_lib=$(readlink -f .libtorch)/lib
-ldd target/release/thermoloco | awk -v dir="$torch_lib" 'index($3, dir) == 1 { print $3 }' | while read -r library; do
-    cp -L "$library" "$stage/learner/lib/"
+torch_site=$(readlink -f .libtorch/..)
+ldd target/release/thermoloco | awk '$2 == "=>" && $3 ~ /^\// { print $3 }' | while read -r library; do
+    case "$(readlink -f "$library")" in
+        "$torch_site"/*) cp -L "$library" "$stage/learner/lib/" ;;
+    esac
 done
+if [ -z "$(ls "$stage/learner/lib")" ]; then
+    echo "no libtorch library found in ldd's output for target/release/thermoloco" >&2
+    exit 1
+fi
 tag=${THERMOLOCO_IMAGE_TAG:-dev}
 docker build -q -t "thermoloco-learner:$tag" -f deploy/Dockerfile.learner "$stage/learner" >/dev/null
 docker build -q -t "thermoloco-actor:$tag" -f deploy/Dockerfile.actor "$stage/actor" >/dev/null

@@ -1,6 +1,6 @@
 # A thermoloco cluster: one learner, N actors (`docker-compose up --scale actor=N`).
 # Images: `bash deploy/build-images.sh`. Token: put a shared secret in deploy/token.txt.
-# The training config is deploy/config/train.toml; checkpoints live in the `checkpoints` volume, so a
+# The training config is deploy/config/train.toml (or THERMOLOCO_CONFIG_DIR/train.toml); checkpoints live in the `checkpoints` volume, so a
 # restarted learner resumes from its last one and the actors reconnect by themselves.
 version: "3.7"
 
@@ -21,7 +21,7 @@ services:
       - RUST_LOG=${RUST_LOG:-info}
     volumes:
       - checkpoints:/data
-      - ./config:/config:ro
+      - ${THERMOLOCO_CONFIG_DIR:-./config}:/config:ro
     secrets:
       - thermoloco_token
     restart: unless-stopped

@@ -10,7 +10,8 @@ work=$(mktemp -d)
 export THERMOLOCO_TOKEN_FILE=$work/token.txt
 head -c 24 /dev/urandom | od -An -tx1 | tr -d ' \n' > "$THERMOLOCO_TOKEN_FILE"
 export THERMOLOCO_ACTOR_ENVS=8
-compose() { docker-compose -p "$project" -f docker-compose.yml -f "$work/override.yml" "$@"; }
+export THERMOLOCO_CONFIG_DIR=$work
+compose() { docker-compose -p "$project" -f docker-compose.yml "$@"; }
 cat > "$work/train.toml" <<'TOML'
 run_dir = "/data/run"
 threads = 1
@@ -28,13 +29,6 @@ deadline_s = 5.0
 heartbeat_interval_ms = 200
 heartbeat_timeout_s = 2.0
 TOML
-cat > "$work/override.yml" <<YAML
-version: "3.7"
-services:
-  learner:
-    volumes:
-      - $work/train.toml:/config/train.toml:ro
-YAML
 cleanup() { compose down -v >/dev/null 2>&1 || true; rm -rf "$work"; }
 trap cleanup EXIT
 
@@ -56,7 +50,7 @@ both_actors() { [ "$(actors_of_last)" = "2" ]; }
 
 wait_until "3 iterations" 180 at_least 3
 echo "ok: 3 iterations"
-victim=$(compose ps -q actor | head -n 1)
+victim=$(compose ps -q actor | sed -n 1p)
 before=$(iterations)
 docker kill "$victim" >/dev/null
 wait_until "training after the actor kill" 60 at_least $((before + 2))
