@@ -31,8 +31,11 @@ demo:
 ## Every test: unit tests, then the slower suites (minutes), then the docker-compose cluster suite.
 test: setup test-unit test-slow test-cluster
 
+## Tests run one at a time and with MKL's strict reproducibility mode: the exact-resume test compares
+## weights bit for bit, which concurrent tests (libtorch's process-wide settings) and MKL's
+## alignment-dependent kernels could otherwise disturb.
 test-unit: setup
-	$(CARGO) test --release --workspace --exclude thermoloco-tests
+	MKL_CBWR=AUTO,STRICT $(CARGO) test --release --workspace --exclude thermoloco-tests -- --test-threads=1
 
 ## The slower suites (fault tests start the real `thermoloco` and `thermoloco-actor` binaries).
 test-slow: setup
