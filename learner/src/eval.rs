@@ -56,7 +56,11 @@ pub struct WalkReport {
 
 /// Loads the nominal policy of a checkpoint folder.
 pub fn load_policy(path: &Path) -> Result<(NominalPolicy, crate::TrainConfig)> {
-    let found = crate::policies::load(path)?;
+    policy_of(&crate::policies::load(path)?)
+}
+
+/// The nominal policy of a loaded checkpoint and the config it was trained with.
+fn policy_of(found: &checkpoint::Checkpoint) -> Result<(NominalPolicy, crate::TrainConfig)> {
     let config = found.meta.config.clone();
     if config.env.stage == Stage::Residual {
         return Err(invalid("policy", "the walking check runs nominal policies; this is a residual checkpoint"));
@@ -164,14 +168,14 @@ pub fn sweep(
 ) -> Result<Vec<SweepRow>> {
     let mut rows = Vec::new();
     for path in checkpoint::list(&checkpoint::folder(run_dir)).into_iter().step_by(stride.max(1)) {
-        let (policy, trained) = match load_policy(&path) {
+        let loaded = checkpoint::load(&path).and_then(|found| Ok((policy_of(&found)?, found.meta)));
+        let ((policy, trained), meta) = match loaded {
             Ok(loaded) => loaded,
             Err(error) => {
                 tracing::warn!(path = %path.display(), %error, "skipping unusable checkpoint");
                 continue;
             }
         };
-        let meta = checkpoint::load(&path)?.meta;
         let report = walk(&policy, &trained, check)?;
         let passed = report.passed;
         let row = SweepRow {
