@@ -67,7 +67,10 @@ impl Cluster {
     }
 
     fn start_learner(&mut self) {
-        let name = format!("learner-{}.log", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_millis());
+        let name = format!(
+            "learner-{}.log",
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_millis()
+        );
         let log = std::fs::File::create(self.dir.join(name)).unwrap();
         let child = Command::new(binary("thermoloco"))
             .args(["learner", "--listen", &format!("127.0.0.1:{}", self.port), "--config"])
@@ -160,7 +163,8 @@ fn actors_and_learner_survive_kills_and_stops() {
     let victim = cluster.actors[0].take().unwrap();
     cluster.signal(&victim, "-KILL");
     let killed_at = last(&start);
-    let rows = cluster.wait_for("iterations after the kill", 60, |rows| rows.iter().any(|row| row.0 > killed_at && row.1 == 1));
+    let rows = cluster
+        .wait_for("iterations after the kill", 60, |rows| rows.iter().any(|row| row.0 > killed_at && row.1 == 1));
     cluster.start_actor(0);
     let rejoin = last(&rows);
     cluster.wait_for("the restarted actor rejoining", 60, |rows| count_with_both(rows, rejoin) >= 2);
@@ -169,7 +173,8 @@ fn actors_and_learner_survive_kills_and_stops() {
     let stopped = cluster.actors[1].take().unwrap();
     cluster.signal(&stopped, "-STOP");
     let stopped_at = last(&cluster.iterations());
-    let rows = cluster.wait_for("iterations during the stop", 60, |rows| rows.iter().filter(|row| row.0 > stopped_at).count() >= 2);
+    let rows = cluster
+        .wait_for("iterations during the stop", 60, |rows| rows.iter().filter(|row| row.0 > stopped_at).count() >= 2);
     cluster.signal(&stopped, "-CONT");
     cluster.actors[1] = Some(stopped);
     let resumed = last(&rows);
@@ -180,7 +185,8 @@ fn actors_and_learner_survive_kills_and_stops() {
     cluster.signal(&learner, "-KILL");
     let before_restart = last(&cluster.iterations());
     cluster.start_learner();
-    let rows = cluster.wait_for("the resumed learner with both actors", 120, |rows| count_with_both(rows, before_restart) >= 2);
+    let rows = cluster
+        .wait_for("the resumed learner with both actors", 120, |rows| count_with_both(rows, before_restart) >= 2);
     let numbers: Vec<u64> = rows.iter().map(|row| row.0).collect();
     for pair in numbers.windows(2) {
         assert!(pair[1] > pair[0], "an iteration was counted twice: {numbers:?}");

@@ -170,7 +170,11 @@ fn apply_curriculum(envs: &mut VecEnv, update: &PolicyUpdate) -> Result<()> {
     Ok(())
 }
 
-async fn session(options: &ActorOptions, shutdown: &mut watch::Receiver<bool>, backoff: &mut Duration) -> Result<SessionEnd> {
+async fn session(
+    options: &ActorOptions,
+    shutdown: &mut watch::Receiver<bool>,
+    backoff: &mut Duration,
+) -> Result<SessionEnd> {
     let limit = 64 * 1024 * 1024;
     let mut client = connect(&options.learner_url, &options.token, limit).await?;
     let request = RegisterRequest {

@@ -36,7 +36,8 @@ struct Args {
 
 fn token(args: &Args) -> anyhow::Result<String> {
     if let Some(path) = &args.token_file {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read --token-file {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read --token-file {}", path.display()))?;
         return Ok(text.trim().to_string());
     }
     args.token.clone().context("no token: give --token, THERMOLOCO_TOKEN or --token-file")

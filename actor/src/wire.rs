@@ -63,7 +63,12 @@ fn step_bytes(layout: &ObservationLayout, envs: usize) -> usize {
 
 /// Splits `rollout` into chunks of whole steps, each below `max_bytes` where one step fits; the
 /// finished episodes travel with the last chunk.
-pub fn encode(rollout: &Rollout, layout: &ObservationLayout, header: &ChunkHeader, max_bytes: usize) -> Vec<RolloutChunk> {
+pub fn encode(
+    rollout: &Rollout,
+    layout: &ObservationLayout,
+    header: &ChunkHeader,
+    max_bytes: usize,
+) -> Vec<RolloutChunk> {
     let (steps, envs) = (rollout.steps, rollout.envs);
     debug_assert_eq!(header.env_ids.len(), envs);
     // The residual stage sends its inputs whole; the other stages send frames and, when asked, the
@@ -79,7 +84,11 @@ pub fn encode(rollout: &Rollout, layout: &ObservationLayout, header: &ChunkHeade
         let count = steps_per_chunk.min(steps - first);
         let mut tensors = step_tensors(rollout, layout, first, count);
         if first == 0 && send_histories {
-            tensors.push(f32_tensor("histories", &[envs, layout.history_size], &rollout.histories[..envs * layout.history_size]));
+            tensors.push(f32_tensor(
+                "histories",
+                &[envs, layout.history_size],
+                &rollout.histories[..envs * layout.history_size],
+            ));
         }
         let last = first + count == steps;
         let mut episodes = Vec::new();
@@ -102,12 +111,7 @@ pub fn encode(rollout: &Rollout, layout: &ObservationLayout, header: &ChunkHeade
     chunks
 }
 
-fn step_tensors(
-    rollout: &Rollout,
-    layout: &ObservationLayout,
-    first: usize,
-    count: usize,
-) -> Vec<Tensor> {
+fn step_tensors(rollout: &Rollout, layout: &ObservationLayout, first: usize, count: usize) -> Vec<Tensor> {
     let envs = rollout.envs;
     let range = |width: usize| first * envs * width..(first + count) * envs * width;
     let mut tensors = Vec::with_capacity(10);

@@ -638,10 +638,7 @@ impl Env {
             Some(EndReason::BlowUp)
         } else if config.termination.base_contact && self.world.trunk_in_contact() {
             Some(EndReason::BaseContact)
-        } else if shared
-            .termination_links
-            .iter()
-            .any(|link| self.world.link_contact_force(*link, config.sim.dt) > 1.0)
+        } else if shared.termination_links.iter().any(|link| self.world.link_contact_force(*link, config.sim.dt) > 1.0)
         {
             Some(EndReason::LinkContact)
         } else if tilt > config.termination.max_tilt_rad {

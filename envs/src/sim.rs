@@ -280,7 +280,11 @@ impl RobotWorld {
         let impulse: f32 = self.link_colliders[link]
             .iter()
             .map(|handle| {
-                self.world.narrow_phase.contact_pairs_with(*handle).map(|pair| pair.total_impulse_magnitude()).sum::<f32>()
+                self.world
+                    .narrow_phase
+                    .contact_pairs_with(*handle)
+                    .map(|pair| pair.total_impulse_magnitude())
+                    .sum::<f32>()
             })
             .sum();
         impulse / dt

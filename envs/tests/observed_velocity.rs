@@ -25,7 +25,12 @@ fn observed_velocity_heads_the_frame_and_the_critic_is_the_frame() {
         let velocity = base.rotation.inverse() * base.linear_velocity;
         let frame = &buffers.frames[index * 48..(index + 1) * 48];
         for (axis, expected) in [velocity.x, velocity.y, velocity.z].into_iter().enumerate() {
-            assert!((frame[axis] - 2.0 * expected).abs() < 1e-5, "env {index} axis {axis}: {} vs {}", frame[axis], expected);
+            assert!(
+                (frame[axis] - 2.0 * expected).abs() < 1e-5,
+                "env {index} axis {axis}: {} vs {}",
+                frame[axis],
+                expected
+            );
         }
         assert_eq!(frame, &buffers.critic[index * 48..(index + 1) * 48]);
     }

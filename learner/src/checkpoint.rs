@@ -200,11 +200,13 @@ pub fn from_parts(path: &Path, meta_bytes: &[u8], weights: &[u8]) -> Result<Chec
 /// training heads or optimiser moments) to `out` as a checkpoint folder that `load` reads: what is
 /// shipped as a default policy.
 pub fn export_policy(source: &Checkpoint, out: &Path) -> Result<PathBuf> {
-    let keep = |name: &str| {
-        name.starts_with("net.actor.") || name.starts_with("net.encoder.") || name == "net.std"
-    };
-    let tensors: BTreeMap<String, PlainTensor> =
-        source.tensors.iter().filter(|(name, _)| keep(name)).map(|(name, tensor)| (name.clone(), tensor.clone())).collect();
+    let keep = |name: &str| name.starts_with("net.actor.") || name.starts_with("net.encoder.") || name == "net.std";
+    let tensors: BTreeMap<String, PlainTensor> = source
+        .tensors
+        .iter()
+        .filter(|(name, _)| keep(name))
+        .map(|(name, tensor)| (name.clone(), tensor.clone()))
+        .collect();
     if !tensors.keys().any(|name| name.starts_with("net.actor.")) {
         return Err(bad(&source.path, "no actor tensors: not a nominal checkpoint"));
     }

@@ -38,7 +38,8 @@ fn configure(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
 
 fn token(args: &TrainArgs, required: bool) -> anyhow::Result<String> {
     if let Some(path) = &args.token_file {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read --token-file {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read --token-file {}", path.display()))?;
         return Ok(text.trim().to_string());
     }
     if let Some(token) = &args.token {
@@ -89,8 +90,14 @@ fn run_pipeline(args: &TrainArgs, config: &TrainConfig, rollouts: &Rollouts) -> 
         config.samples_per_iteration(),
         config.run_dir.display()
     );
-    let path =
-        pipeline::run_stage_with(config, args.init_from.as_deref(), args.iterations, args.fresh, rollouts, &mut progress)?;
+    let path = pipeline::run_stage_with(
+        config,
+        args.init_from.as_deref(),
+        args.iterations,
+        args.fresh,
+        rollouts,
+        &mut progress,
+    )?;
     println!("final checkpoint {}", path.display());
     Ok(())
 }
@@ -131,9 +138,15 @@ pub fn train(args: TrainArgs, listen: Option<String>) -> anyhow::Result<()> {
     let slot = Arc::new(HubSlot::default());
     let (stop, stopped) = tokio::sync::watch::channel(false);
     let mut server_stop = stopped.clone();
-    let server = runtime.spawn(service::serve(listener, slot.clone(), token.clone(), config.remote.max_message_bytes, async move {
-        let _ = server_stop.wait_for(|stop| *stop).await;
-    }));
+    let server = runtime.spawn(service::serve(
+        listener,
+        slot.clone(),
+        token.clone(),
+        config.remote.max_message_bytes,
+        async move {
+            let _ = server_stop.wait_for(|stop| *stop).await;
+        },
+    ));
     let mut actors = Vec::new();
     if listen.is_none() {
         for options in local_actors(&config, &format!("http://{bound}"), &token) {
@@ -151,4 +164,3 @@ pub fn train(args: TrainArgs, listen: Option<String>) -> anyhow::Result<()> {
     runtime.shutdown_timeout(Duration::from_secs(1));
     result
 }
-

@@ -258,7 +258,10 @@ impl TrainConfig {
             "flat" => Ok(Self::flat()),
             "legged_gym_flat" => Ok(Self::legged_gym_flat()),
             "smoke" => Ok(Self::smoke()),
-            other => Err(invalid("preset", format!("unknown preset `{other}` (laptop, flat, legged_gym_flat, paper, smoke)"))),
+            other => Err(invalid(
+                "preset",
+                format!("unknown preset `{other}` (laptop, flat, legged_gym_flat, paper, smoke)"),
+            )),
         }
     }
 
@@ -330,7 +333,10 @@ impl TrainConfig {
             return Err(invalid("him.prototypes", "prototypes and Sinkhorn iterations must be at least 1"));
         }
         if self.him.enabled && !self.env.observations.estimator {
-            return Err(invalid("him.enabled", "the actor has no estimator inputs (env.observations.estimator = false)"));
+            return Err(invalid(
+                "him.enabled",
+                "the actor has no estimator inputs (env.observations.estimator = false)",
+            ));
         }
         if self.checkpoint_every == 0 || self.keep_checkpoints == 0 {
             return Err(invalid("checkpoint_every", "checkpoint interval and count must be at least 1"));

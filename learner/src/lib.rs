@@ -13,11 +13,11 @@ pub mod him;
 pub mod networks;
 pub mod pipeline;
 pub mod policies;
-pub mod remote;
-pub mod source;
 pub mod ppo;
+pub mod remote;
 pub mod returns;
 pub mod runner;
+pub mod source;
 pub mod weights;
 
 pub use config::TrainConfig;

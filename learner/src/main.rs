@@ -392,7 +392,9 @@ fn eval_sweep(
         );
     })?;
     match rows.iter().find(|row| row.report.passed) {
-        Some(row) => println!("first pass: iteration {} at {:.0} s, {} samples", row.iteration, row.wall_time_s, row.samples),
+        Some(row) => {
+            println!("first pass: iteration {} at {:.0} s, {} samples", row.iteration, row.wall_time_s, row.samples)
+        }
         None => println!("no checkpoint passes the walking check"),
     }
     if let Some(path) = json {

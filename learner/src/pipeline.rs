@@ -134,7 +134,11 @@ pub fn run_all(base: &TrainConfig, progress: impl FnMut(&Runner, &IterationLog))
 }
 
 /// The whole pipeline in `base.run_dir/<stage>/`; each stage resumes where it stopped.
-pub fn run_all_with(base: &TrainConfig, rollouts: &Rollouts, mut progress: impl FnMut(&Runner, &IterationLog)) -> Result<()> {
+pub fn run_all_with(
+    base: &TrainConfig,
+    rollouts: &Rollouts,
+    mut progress: impl FnMut(&Runner, &IterationLog),
+) -> Result<()> {
     let folder = |kind: StageKind| base.run_dir.join(kind.name());
     let mut nominal = stage_config(base, StageKind::Nominal);
     nominal.run_dir = folder(StageKind::Nominal);

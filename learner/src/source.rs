@@ -5,8 +5,8 @@
 use std::sync::Arc;
 
 use thermoloco_actor::{NamedTensors, ResidualPolicy, Rollout, RolloutWorker};
-use thermoloco_proto::v1::{CommandRanges, Tensor as WireTensor};
 use thermoloco_proto::f32_tensor;
+use thermoloco_proto::v1::{CommandRanges, Tensor as WireTensor};
 
 use crate::curriculum::CurriculumState;
 use crate::error::Result;
@@ -113,8 +113,9 @@ impl RolloutSource {
                     expected_envs: gathered.expected_envs,
                     max_policy_lag,
                 };
-                let rollout =
-                    hub.with_continuations(|continuations| assemble::assemble(&gathered.parts, &hub.layout, &std, continuations));
+                let rollout = hub.with_continuations(|continuations| {
+                    assemble::assemble(&gathered.parts, &hub.layout, &std, continuations)
+                });
                 Ok((rollout, stats))
             }
         }
@@ -124,7 +125,10 @@ impl RolloutSource {
 fn collect_local(worker: &mut RolloutWorker, networks: &StageNetworks, steps: usize) -> Result<Rollout> {
     match networks {
         StageNetworks::Nominal(networks) => {
-            let policy = thermoloco_actor::NominalPolicy::from_tensors(networks.sizes.policy.clone(), &networks.policy_tensors())?;
+            let policy = thermoloco_actor::NominalPolicy::from_tensors(
+                networks.sizes.policy.clone(),
+                &networks.policy_tensors(),
+            )?;
             Ok(worker.collect(&policy, steps, false)?)
         }
         StageNetworks::Residual { frozen, networks, .. } => {

@@ -64,7 +64,10 @@ fn learner_rebuilds_the_actors_observations_and_log_probs() {
         assert_eq!(rebuilt.last_critic, rollout.last_critic);
         assert_eq!(rebuilt.actions, rollout.actions);
         assert_eq!(rebuilt.log_probs, rollout.log_probs);
-        assert_eq!((rebuilt.dones.clone(), rebuilt.time_outs.clone()), (rollout.dones.clone(), rollout.time_outs.clone()));
+        assert_eq!(
+            (rebuilt.dones.clone(), rebuilt.time_outs.clone()),
+            (rollout.dones.clone(), rollout.time_outs.clone())
+        );
         assert_eq!(rebuilt.reports.len(), rollout.reports.len());
         assert!(rebuilt.reports.iter().all(|report| (10..16).contains(&report.env_id)), "reports carry global env ids");
         // The learner's own forward pass on the rebuilt histories gives the actor's log-probabilities.
@@ -73,7 +76,11 @@ fn learner_rebuilds_the_actors_observations_and_log_probs() {
         for row in 0..count {
             let actions = &rebuilt.actions[row * 12..(row + 1) * 12];
             let log_prob = gaussian_log_prob(actions, &output.mean[row * 12..(row + 1) * 12], &policy.std);
-            assert!((log_prob - rebuilt.log_probs[row]).abs() < 1e-4, "row {row}: {log_prob} vs {}", rebuilt.log_probs[row]);
+            assert!(
+                (log_prob - rebuilt.log_probs[row]).abs() < 1e-4,
+                "row {row}: {log_prob} vs {}",
+                rebuilt.log_probs[row]
+            );
         }
         dones += rollout.dones.iter().filter(|done| **done == 1).count();
     }
@@ -266,6 +273,11 @@ fn training_runs_through_the_real_service_with_an_actor() {
     }
     assert_eq!(runner.samples, 3 * config.samples_per_iteration());
     let _ = stop.send(true);
-    server.runtime.block_on(async { tokio::time::timeout(Duration::from_secs(10), actor).await }).unwrap().unwrap().unwrap();
+    server
+        .runtime
+        .block_on(async { tokio::time::timeout(Duration::from_secs(10), actor).await })
+        .unwrap()
+        .unwrap()
+        .unwrap();
     let _ = std::fs::remove_dir_all(&config.run_dir);
 }

@@ -127,10 +127,7 @@ mod tests {
         truncated.data = truncated.data.slice(..20);
         assert!(matches!(decode_f32(&truncated, &[2, 3]), Err(TensorError::Length { .. })));
         let nan = f32_tensor("rewards", &[2], &[0.0, f32::NAN]);
-        assert_eq!(
-            decode_f32(&nan, &[2]).unwrap_err(),
-            TensorError::NonFinite { name: "rewards".into(), index: 1 }
-        );
+        assert_eq!(decode_f32(&nan, &[2]).unwrap_err(), TensorError::NonFinite { name: "rewards".into(), index: 1 });
         let flags = u8_tensor("dones", &[2], &[0, 2]);
         assert!(decode_flags(&flags, &[2]).is_err());
         assert!(matches!(decode_f32(&flags, &[2]), Err(TensorError::DType { .. })));

@@ -174,6 +174,7 @@ pub fn assemble(
     for joined in &joined {
         rollout.last_critic.extend_from_slice(&joined.last_critic);
     }
-    rollout.reports = parts.iter().flat_map(|part| part.chunks.iter().flat_map(|chunk| chunk.episodes.clone())).collect();
+    rollout.reports =
+        parts.iter().flat_map(|part| part.chunks.iter().flat_map(|chunk| chunk.episodes.clone())).collect();
     rollout
 }

@@ -87,7 +87,8 @@ pub fn run(config: &TrainConfig, actors: usize, envs_per_actor: usize, rounds: u
             num_envs: envs_per_actor as u32,
         };
         let reply = runtime.block_on(client.register(request)).map_err(|error| transport(&error))?.into_inner();
-        let header = ChunkHeader { session: reply.session, policy_version: 0, send_histories: true, env_ids: reply.env_ids };
+        let header =
+            ChunkHeader { session: reply.session, policy_version: 0, send_histories: true, env_ids: reply.env_ids };
         let chunks: Vec<RolloutChunk> = wire::encode(&rollout, &layout, &header, limit);
         bytes_per_round += chunks.iter().map(|chunk| chunk.encoded_len()).sum::<usize>();
         senders.push((client, chunks));
@@ -106,7 +107,9 @@ pub fn run(config: &TrainConfig, actors: usize, envs_per_actor: usize, rounds: u
         if gathered.parts.len() != actors {
             return Err(LearnerError::Transport(format!("only {} of {actors} rollouts arrived", gathered.parts.len())));
         }
-        let _rollout = hub.with_continuations(|continuations| assemble::assemble(&gathered.parts, &layout, &[1.0; 12], continuations));
+        let _rollout = hub.with_continuations(|continuations| {
+            assemble::assemble(&gathered.parts, &layout, &[1.0; 12], continuations)
+        });
     }
     let elapsed = started.elapsed().as_secs_f64();
     runtime.shutdown_timeout(Duration::from_secs(1));

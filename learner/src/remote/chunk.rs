@@ -76,7 +76,8 @@ fn episode(stats: &EpisodeStats, env_ids: &[u32], max_steps: u32) -> Result<Epis
     if !env_ids.contains(&stats.env_id) {
         return Err(invalid("episodes.env_id", format!("env {} is not the actor's", stats.env_id)));
     }
-    let reason = reason_of(&stats.reason).ok_or_else(|| invalid("episodes.reason", format!("unknown `{}`", stats.reason)))?;
+    let reason =
+        reason_of(&stats.reason).ok_or_else(|| invalid("episodes.reason", format!("unknown `{}`", stats.reason)))?;
     let values = [
         stats.distance_m,
         stats.mean_command_speed,
@@ -129,7 +130,10 @@ pub fn decode(chunk: &RolloutChunk, shape: &ChunkShape, bytes: usize) -> Result<
     let layout = shape.layout;
     let (first, steps, envs) = (chunk.first_step as usize, chunk.num_steps as usize, chunk.env_ids.len());
     if steps == 0 || first + steps > shape.steps_per_env {
-        return Err(invalid("num_steps", format!("steps {first}..{} outside the rollout of {}", first + steps, shape.steps_per_env)));
+        return Err(invalid(
+            "num_steps",
+            format!("steps {first}..{} outside the rollout of {}", first + steps, shape.steps_per_env),
+        ));
     }
     if envs == 0 {
         return Err(invalid("env_ids", "no envs"));

@@ -106,12 +106,7 @@ pub struct Hub {
 
 impl Hub {
     /// A hub for `env_config.num_envs` global envs.
-    pub fn new(
-        config: RemoteConfig,
-        env_config: EnvConfig,
-        steps_per_env: usize,
-        hidden: [Vec<u32>; 3],
-    ) -> Arc<Self> {
+    pub fn new(config: RemoteConfig, env_config: EnvConfig, steps_per_env: usize, hidden: [Vec<u32>; 3]) -> Arc<Self> {
         let layout = env_config.layout();
         let envs = env_config.num_envs;
         let (policy, _) = watch::channel(None);
@@ -242,8 +237,12 @@ impl Hub {
 
     fn reap(&self, state: &mut HubState) {
         let timeout = Duration::from_secs_f64(self.config.heartbeat_timeout_s);
-        let dead: Vec<u64> =
-            state.sessions.iter().filter(|(_, session)| session.last_seen.elapsed() > timeout).map(|(id, _)| *id).collect();
+        let dead: Vec<u64> = state
+            .sessions
+            .iter()
+            .filter(|(_, session)| session.last_seen.elapsed() > timeout)
+            .map(|(id, _)| *id)
+            .collect();
         for id in dead {
             if let Some(session) = state.sessions.remove(&id) {
                 tracing::warn!(session = id, actor = %session.name, "actor missed its heartbeats; dropped");
@@ -278,13 +277,19 @@ impl Hub {
             return Err(RemoteError::Stale { chunk: chunk.policy_version, current: version });
         }
         if chunk.env_ids != session.env_ids {
-            return Err(RemoteError::InvalidChunk { field: "env_ids".into(), reason: "not the envs assigned to this actor".into() });
+            return Err(RemoteError::InvalidChunk {
+                field: "env_ids".into(),
+                reason: "not the envs assigned to this actor".into(),
+            });
         }
         let needs_histories = session.send_histories && self.layout.stage != thermoloco_envs::Stage::Residual;
         let unknown = self.layout.stage != thermoloco_envs::Stage::Residual
             && chunk.env_ids.iter().any(|env| state.continuations[*env as usize].is_none());
         if chunk.first_step == 0 && (needs_histories || unknown) && chunk.histories.is_none() {
-            return Err(RemoteError::InvalidChunk { field: "tensors.histories".into(), reason: "the learner asked for the histories".into() });
+            return Err(RemoteError::InvalidChunk {
+                field: "tensors.histories".into(),
+                reason: "the learner asked for the histories".into(),
+            });
         }
         let chunk_session = chunk.session;
         let gathering = state.gathering.entry(chunk_session).or_default();
@@ -296,11 +301,17 @@ impl Hub {
             return Err(RemoteError::Stale { chunk: chunk.policy_version, current: version });
         }
         if gathering.complete {
-            return Err(RemoteError::InvalidChunk { field: "first_step".into(), reason: "the rollout is already complete".into() });
+            return Err(RemoteError::InvalidChunk {
+                field: "first_step".into(),
+                reason: "the rollout is already complete".into(),
+            });
         }
         if chunk.first_step != gathering.next_step {
             let expected = gathering.next_step;
-            return Err(RemoteError::InvalidChunk { field: "first_step".into(), reason: format!("expected step {expected}, got {}", chunk.first_step) });
+            return Err(RemoteError::InvalidChunk {
+                field: "first_step".into(),
+                reason: format!("expected step {expected}, got {}", chunk.first_step),
+            });
         }
         if gathering.bytes + chunk.bytes > self.config.max_buffered_bytes {
             return Err(RemoteError::Full(format!("more than {} bytes in flight", self.config.max_buffered_bytes)));
@@ -348,10 +359,19 @@ impl Hub {
                 return self.take(&mut state, started, live);
             }
             if last_notice.elapsed() > Duration::from_secs(10) {
-                tracing::info!(actors = state.sessions.len(), live_envs = live, complete_envs = complete, "waiting for rollouts");
+                tracing::info!(
+                    actors = state.sessions.len(),
+                    live_envs = live,
+                    complete_envs = complete,
+                    "waiting for rollouts"
+                );
                 last_notice = Instant::now();
             }
-            state = self.arrived.wait_timeout(state, Duration::from_millis(50)).map(|(guard, _)| guard).unwrap_or_else(|poisoned| poisoned.into_inner().0);
+            state = self
+                .arrived
+                .wait_timeout(state, Duration::from_millis(50))
+                .map(|(guard, _)| guard)
+                .unwrap_or_else(|poisoned| poisoned.into_inner().0);
         }
     }
 
@@ -364,7 +384,8 @@ impl Hub {
                 parts.push(Part { env_ids: session.env_ids.clone(), chunks: gathering.chunks });
             }
         }
-        let accepted: BTreeSet<u64> = parts.iter().filter_map(|part| part.chunks.first().map(|chunk| chunk.session)).collect();
+        let accepted: BTreeSet<u64> =
+            parts.iter().filter_map(|part| part.chunks.first().map(|chunk| chunk.session)).collect();
         for (id, session) in state.sessions.iter_mut() {
             // Actors whose rollout was not used must send their histories again.
             session.send_histories = !accepted.contains(id);

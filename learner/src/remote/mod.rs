@@ -76,16 +76,28 @@ impl RemoteConfig {
         if !(self.min_fraction > 0.0 && self.min_fraction <= 1.0) {
             return Err(invalid("remote.min_fraction", "must be in (0, 1]"));
         }
-        for (field, value) in [("remote.deadline_s", self.deadline_s), ("remote.heartbeat_timeout_s", self.heartbeat_timeout_s)] {
+        for (field, value) in
+            [("remote.deadline_s", self.deadline_s), ("remote.heartbeat_timeout_s", self.heartbeat_timeout_s)]
+        {
             if !(value.is_finite() && value > 0.0) {
                 return Err(invalid(field, format!("must be positive, got {value}")));
             }
         }
-        if self.heartbeat_interval_ms == 0 || f64::from(self.heartbeat_interval_ms) / 1000.0 >= self.heartbeat_timeout_s {
-            return Err(invalid("remote.heartbeat_interval_ms", "must be positive and shorter than the heartbeat timeout"));
+        if self.heartbeat_interval_ms == 0 || f64::from(self.heartbeat_interval_ms) / 1000.0 >= self.heartbeat_timeout_s
+        {
+            return Err(invalid(
+                "remote.heartbeat_interval_ms",
+                "must be positive and shorter than the heartbeat timeout",
+            ));
         }
-        if self.max_actors == 0 || self.max_message_bytes < 64 * 1024 || self.max_buffered_bytes < self.max_message_bytes {
-            return Err(invalid("remote.max_message_bytes", "needs max_actors >= 1, max_message_bytes >= 64 KiB <= max_buffered_bytes"));
+        if self.max_actors == 0
+            || self.max_message_bytes < 64 * 1024
+            || self.max_buffered_bytes < self.max_message_bytes
+        {
+            return Err(invalid(
+                "remote.max_message_bytes",
+                "needs max_actors >= 1, max_message_bytes >= 64 KiB <= max_buffered_bytes",
+            ));
         }
         Ok(())
     }
