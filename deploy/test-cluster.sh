@@ -61,6 +61,14 @@ echo "ok: the actor rejoined"
 before=$(iterations)
 compose restart learner >/dev/null
 wait_until "the resumed learner" 120 at_least $((before + 2))
-compose logs learner | grep -q "resuming" || { echo "FAILED: the learner did not resume from a checkpoint"; exit 1; }
+# Captured first: `compose logs | grep -q` fails under pipefail when grep's early exit SIGPIPEs
+# docker-compose (that is how this check once failed in CI with a learner that had resumed).
+learner_logs=$(compose logs --no-color learner)
+grep -q "resuming" <<<"$learner_logs" || { echo "FAILED: the learner did not resume from a checkpoint"; exit 1; }
+# No iteration counted twice: the iteration numbers of the metrics log are 1, 2, 3, ... in order.
+logged=$(compose exec -T learner sh -c 'cat /data/run/metrics.jsonl' | sed -n 's/.*"iteration":\([0-9]*\).*/\1/p')
+expected=$(seq 1 "$(wc -l <<<"$logged")")
+[ "$logged" = "$expected" ] || { echo "FAILED: iterations logged out of order or twice: $(tr '\n' ' ' <<<"$logged")"; exit 1; }
+echo "ok: no iteration counted twice"
 wait_until "the actors reconnecting" 60 both_actors
 echo "ok: the learner resumed and the actors reconnected"

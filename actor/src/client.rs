@@ -12,7 +12,7 @@ use thermoloco_proto::{decode_any_f32, v1::Tensor as WireTensor};
 use tokio::sync::watch;
 use tonic::metadata::MetadataValue;
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{Channel, Endpoint};
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 
 use crate::error::{ActorError, Result};
 use crate::mlp::{NamedTensors, Tensor};
@@ -35,6 +35,18 @@ pub struct ActorOptions {
     pub threads: usize,
     /// Longest wait between reconnection attempts.
     pub max_backoff: Duration,
+    /// TLS to the learner (an `https://` URL); `None` for plain HTTP/2.
+    pub tls: Option<ClientTls>,
+}
+
+/// What an actor trusts when the learner serves TLS.
+#[derive(Debug, Clone)]
+pub struct ClientTls {
+    /// PEM certificate of the authority that signed the learner's certificate (or the learner's
+    /// self-signed certificate itself).
+    pub ca_pem: Vec<u8>,
+    /// Name the learner's certificate is issued for (default: the URL's host).
+    pub domain: Option<String>,
 }
 
 type Client = LearnerClient<InterceptedService<Channel, Bearer>>;
@@ -58,15 +70,28 @@ enum SessionEnd {
     Lost(String),
 }
 
-/// A client for `url` that sends `token`; message limits of `max_bytes`.
+/// A plain HTTP/2 client for `url` that sends `token`; message limits of `max_bytes`.
 pub async fn connect(url: &str, token: &str, max_bytes: usize) -> Result<Client> {
-    let endpoint = Endpoint::from_shared(url.to_string())
+    connect_with_tls(url, token, None, max_bytes).await
+}
+
+/// A client for `url` that sends `token`, over TLS when `tls` is given; message limits of `max_bytes`.
+pub async fn connect_with_tls(url: &str, token: &str, tls: Option<&ClientTls>, max_bytes: usize) -> Result<Client> {
+    let mut endpoint = Endpoint::from_shared(url.to_string())
         .map_err(|error| ActorError::Transport(format!("bad learner url `{url}`: {error}")))?
         .connect_timeout(Duration::from_secs(2))
         .initial_stream_window_size(8 * 1024 * 1024)
         .initial_connection_window_size(16 * 1024 * 1024)
         .http2_keep_alive_interval(Duration::from_secs(5))
         .keep_alive_timeout(Duration::from_secs(5));
+    if let Some(tls) = tls {
+        let mut config = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(&tls.ca_pem));
+        if let Some(domain) = &tls.domain {
+            config = config.domain_name(domain.clone());
+        }
+        endpoint =
+            endpoint.tls_config(config).map_err(|error| ActorError::Transport(format!("tls for `{url}`: {error}")))?;
+    }
     let channel = endpoint.connect().await.map_err(|error| ActorError::Transport(format!("{url}: {error}")))?;
     let value: MetadataValue<_> = format!("Bearer {token}")
         .parse()
@@ -176,7 +201,7 @@ async fn session(
     backoff: &mut Duration,
 ) -> Result<SessionEnd> {
     let limit = 64 * 1024 * 1024;
-    let mut client = connect(&options.learner_url, &options.token, limit).await?;
+    let mut client = connect_with_tls(&options.learner_url, &options.token, options.tls.as_ref(), limit).await?;
     let request = RegisterRequest {
         actor_name: options.name.clone(),
         build_version: env!("CARGO_PKG_VERSION").to_string(),

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use thermoloco_actor::client::{self, ActorOptions};
+use thermoloco_actor::client::{self, ActorOptions, ClientTls};
 
 /// An actor process of a thermoloco cluster.
 #[derive(Parser, Debug)]
@@ -32,6 +32,26 @@ struct Args {
     /// Longest wait between reconnection attempts, s.
     #[arg(long, default_value_t = 5.0)]
     max_backoff_s: f64,
+    /// PEM certificate to trust for an `https://` learner (its CA, or its self-signed certificate).
+    #[arg(long, env = "THERMOLOCO_TLS_CA")]
+    tls_ca: Option<std::path::PathBuf>,
+    /// Name the learner's certificate is issued for (default: the URL's host).
+    #[arg(long)]
+    tls_domain: Option<String>,
+}
+
+fn tls(args: &Args) -> anyhow::Result<Option<ClientTls>> {
+    let https = args.learner.starts_with("https://");
+    match (&args.tls_ca, https) {
+        (None, false) if args.tls_domain.is_some() => anyhow::bail!("--tls-domain needs an https:// --learner url"),
+        (None, false) => Ok(None),
+        (None, true) => anyhow::bail!("an https:// --learner url needs --tls-ca (the certificate to trust)"),
+        (Some(_), false) => anyhow::bail!("--tls-ca needs an https:// --learner url"),
+        (Some(path), true) => {
+            let ca_pem = std::fs::read(path).with_context(|| format!("cannot read --tls-ca {}", path.display()))?;
+            Ok(Some(ClientTls { ca_pem, domain: args.tls_domain.clone() }))
+        }
+    }
 }
 
 fn token(args: &Args) -> anyhow::Result<String> {
@@ -67,6 +87,7 @@ fn main() -> anyhow::Result<()> {
         num_envs: args.envs,
         threads,
         max_backoff: Duration::from_secs_f64(args.max_backoff_s),
+        tls: tls(&args)?,
     };
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     runtime.block_on(async move {

@@ -200,7 +200,7 @@ pub fn from_parts(path: &Path, meta_bytes: &[u8], weights: &[u8]) -> Result<Chec
 /// training heads or optimiser moments) to `out` as a checkpoint folder that `load` reads: what is
 /// shipped as a default policy.
 pub fn export_policy(source: &Checkpoint, out: &Path) -> Result<PathBuf> {
-    let keep = |name: &str| name.starts_with("net.actor.") || name.starts_with("net.encoder.") || name == "net.std";
+    let keep = |name: &str| name.strip_prefix("net.").is_some_and(crate::weights::is_acting_variable);
     let tensors: BTreeMap<String, PlainTensor> = source
         .tensors
         .iter()

@@ -3,6 +3,7 @@
 //! machine's cores on loopback (single-machine mode is the cluster's code path); `learner` waits for
 //! remote ones.
 
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -10,7 +11,8 @@ use anyhow::{bail, Context};
 use rand::Rng;
 use thermoloco_actor::client::{self, ActorOptions};
 use thermoloco_learner::pipeline::{self, Rollouts, StageKind};
-use thermoloco_learner::remote::{service, HubSlot};
+use thermoloco_learner::remote::service::{self, ServerTls};
+use thermoloco_learner::remote::HubSlot;
 use thermoloco_learner::{IterationLog, Runner, TrainConfig};
 
 use crate::{load_config, print_progress, TrainArgs};
@@ -116,13 +118,26 @@ fn local_actors(config: &TrainConfig, url: &str, token: &str) -> Vec<ActorOption
             num_envs: if index + 1 == actors { offer } else { config.env.num_envs.div_ceil(actors) },
             threads: (cores / actors).max(1),
             max_backoff: Duration::from_secs(1),
+            tls: None,
         })
         .collect()
 }
 
+/// The learner's TLS identity from `--tls-cert` and `--tls-key`, checked before anything is served.
+pub fn server_tls(certificate: Option<&Path>, key: Option<&Path>) -> anyhow::Result<Option<ServerTls>> {
+    let (Some(certificate), Some(key)) = (certificate, key) else {
+        return Ok(None);
+    };
+    let read =
+        |path: &Path, flag: &str| std::fs::read(path).with_context(|| format!("cannot read {flag} {}", path.display()));
+    let tls = ServerTls { certificate_pem: read(certificate, "--tls-cert")?, key_pem: read(key, "--tls-key")? };
+    tls.check().map_err(|error| anyhow::anyhow!("--tls-cert / --tls-key: {error:?}"))?;
+    Ok(Some(tls))
+}
+
 /// Trains with rollouts over gRPC: on `listen` for remote actors (`thermoloco learner`), or on a
 /// loopback port with local actors (`thermoloco train`); `--in-process` skips the transport.
-pub fn train(args: TrainArgs, listen: Option<String>) -> anyhow::Result<()> {
+pub fn train(args: TrainArgs, listen: Option<String>, tls: Option<ServerTls>) -> anyhow::Result<()> {
     let config = configure(&args)?;
     if args.in_process {
         return run_pipeline(&args, &config, &Rollouts::InProcess);
@@ -138,10 +153,11 @@ pub fn train(args: TrainArgs, listen: Option<String>) -> anyhow::Result<()> {
     let slot = Arc::new(HubSlot::default());
     let (stop, stopped) = tokio::sync::watch::channel(false);
     let mut server_stop = stopped.clone();
-    let server = runtime.spawn(service::serve(
+    let server = runtime.spawn(service::serve_with_tls(
         listener,
         slot.clone(),
         token.clone(),
+        tls,
         config.remote.max_message_bytes,
         async move {
             let _ = server_stop.wait_for(|stop| *stop).await;

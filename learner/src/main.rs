@@ -27,6 +27,12 @@ enum Command {
         /// Address to listen on, e.g. 0.0.0.0:50051 (port 0: any free port; the bound address is printed).
         #[arg(long, default_value = "0.0.0.0:50051")]
         listen: String,
+        /// Serve TLS with this PEM certificate chain (needs --tls-key; actors then use https://).
+        #[arg(long, requires = "tls_key", env = "THERMOLOCO_TLS_CERT")]
+        tls_cert: Option<PathBuf>,
+        /// PEM private key of --tls-cert.
+        #[arg(long, requires = "tls_cert", env = "THERMOLOCO_TLS_KEY")]
+        tls_key: Option<PathBuf>,
         #[command(flatten)]
         train: TrainArgs,
     },
@@ -411,8 +417,11 @@ fn main() -> anyhow::Result<()> {
         .init();
     let cli = Cli::parse();
     match cli.command {
-        Command::Train(args) => cli_train::train(args, None),
-        Command::Learner { listen, train } => cli_train::train(train, Some(listen)),
+        Command::Train(args) => cli_train::train(args, None, None),
+        Command::Learner { listen, tls_cert, tls_key, train } => {
+            let tls = cli_train::server_tls(tls_cert.as_deref(), tls_key.as_deref())?;
+            cli_train::train(train, Some(listen), tls)
+        }
         Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(&preset, &config),
         Command::Calibrate { policy, trials, json } => {
             let (loaded, _) = thermoloco_learner::eval::load_policy(&policy)?;

@@ -115,8 +115,19 @@ pub fn run_stage_with(
     let mut runner = make_runner(config, resume, rollouts)?;
     if let (Some(path), false) = (init_from, resuming) {
         let source = crate::policies::load(path)?;
-        weights::restore_networks(runner.networks.actor_critic(), &source.tensors)?;
-        tracing::info!(path = %path.display(), "initialised the networks");
+        let fresh = weights::initialise_networks(runner.networks.actor_critic(), &source.tensors)?;
+        // A trained policy is fine-tuned from the learning rate it ended with: Adam's first steps
+        // with fresh moments move every parameter by about the learning rate, which at the initial
+        // 1e-3 undoes a trained actor in one minibatch (measured: track_lin_frac 0.5 -> 0.01).
+        if source.meta.learning_rate.is_finite() && source.meta.learning_rate > 0.0 {
+            runner.ppo.learning_rate = runner.ppo.learning_rate.min(source.meta.learning_rate);
+        }
+        tracing::info!(
+            path = %path.display(),
+            fresh_variables = fresh,
+            learning_rate = runner.ppo.learning_rate,
+            "initialised the networks"
+        );
     }
     std::fs::create_dir_all(&runner.config.run_dir)
         .map_err(|source| crate::LearnerError::Io { path: runner.config.run_dir.clone(), source })?;

@@ -271,6 +271,7 @@ impl Ppo {
                     - 0.5;
                 term.sum_dim_intlist([-1i64].as_slice(), false, Kind::Float).mean(Kind::Float).double_value(&[])
             });
+            tracing::debug!(kl, learning_rate = self.learning_rate, "minibatch kl before its step");
             self.learning_rate = adapt_learning_rate(self.learning_rate, kl, config.desired_kl);
             stats.kl += kl;
         }

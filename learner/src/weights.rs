@@ -46,12 +46,35 @@ fn fetch<'a>(tensors: &'a BTreeMap<String, PlainTensor>, name: &str) -> Result<&
         .ok_or_else(|| LearnerError::Checkpoint { path: name.into(), reason: format!("tensor `{name}` is missing") })
 }
 
-/// Restores the network parameters only (a new run initialised from another run's weights).
+/// Restores every network parameter; a missing or misshapen tensor is named.
 pub fn restore_networks(networks: &dyn ActorCritic, tensors: &BTreeMap<String, PlainTensor>) -> Result<()> {
     for (name, tensor) in networks.variables() {
         copy_into(&tensor, fetch(tensors, &format!("net.{name}"))?, &name)?;
     }
     Ok(())
+}
+
+/// Whether a network variable is part of the acting policy (what `thermoloco export` keeps).
+pub fn is_acting_variable(name: &str) -> bool {
+    name.starts_with("actor.") || name.starts_with("encoder.") || name == "std"
+}
+
+/// Initialises a new run from another run's weights: a full checkpoint restores every network; an
+/// exported policy (`thermoloco export`: actor, encoder and std only) restores its acting part and
+/// leaves the training-only networks (critic, HIM target encoder and prototypes) at their fresh
+/// initialisation. Returns how many variables stayed fresh. A missing acting tensor, or any
+/// misshapen one, is named.
+pub fn initialise_networks(networks: &dyn ActorCritic, tensors: &BTreeMap<String, PlainTensor>) -> Result<usize> {
+    let mut fresh = 0;
+    for (name, tensor) in networks.variables() {
+        let key = format!("net.{name}");
+        if !tensors.contains_key(&key) && !is_acting_variable(&name) {
+            fresh += 1;
+            continue;
+        }
+        copy_into(&tensor, fetch(tensors, &key)?, &name)?;
+    }
+    Ok(fresh)
 }
 
 /// Restores parameters and moments from checkpoint tensors; a missing or misshapen tensor is named.

@@ -7,7 +7,7 @@ use tch::nn::Module;
 use tch::{Device, Kind, Tensor};
 use thermoloco_actor::NominalPolicy;
 use thermoloco_learner::networks::NominalNetworks;
-use thermoloco_learner::{checkpoint, Runner, TrainConfig};
+use thermoloco_learner::{checkpoint, pipeline, Runner, TrainConfig};
 
 fn scratch(name: &str) -> PathBuf {
     let path = std::env::temp_dir().join(format!("thermoloco-test-{name}-{}", std::process::id()));
@@ -94,6 +94,34 @@ fn a_corrupted_checkpoint_is_skipped_for_the_previous_good_one() {
     assert!(error.contains("iter_0000002") && error.contains("checksum"), "{error}");
     let found = checkpoint::latest(&run_dir).expect("the previous checkpoint");
     assert_eq!(found.meta.iteration, 1);
+    let _ = std::fs::remove_dir_all(run_dir);
+}
+
+#[test]
+fn a_run_initialised_from_an_exported_policy_keeps_its_actor_and_learning_rate() {
+    let source_dir = scratch("init-source");
+    let mut source_runner = Runner::new(smoke(source_dir.clone()), None).unwrap();
+    source_runner.learn(2, |_| {}).unwrap();
+    let mut source = checkpoint::latest(&source_dir).unwrap();
+    source.meta.learning_rate = 2.5e-5;
+    let exported = checkpoint::export_policy(&source, &source_dir.join("exported")).unwrap();
+    let run_dir = scratch("init-target");
+    let mut config = smoke(run_dir.clone());
+    config.seed = 7;
+    let final_path = pipeline::run_stage(config, Some(&exported), Some(0), true, |_, _| {}).unwrap();
+    let started = checkpoint::load(&final_path).unwrap();
+    assert_eq!(started.meta.learning_rate, 2.5e-5, "fine-tuning starts from the source's learning rate");
+    let acting = started.tensors.keys().filter(|name| name.starts_with("net.actor.") || *name == "net.std");
+    for name in acting.chain(started.tensors.keys().filter(|name| name.starts_with("net.encoder."))) {
+        assert_eq!(started.tensors[name].values, source.tensors[name].values, "{name} comes from the policy");
+    }
+    let critic: Vec<&String> = started.tensors.keys().filter(|name| name.starts_with("net.critic.")).collect();
+    assert!(!critic.is_empty());
+    assert!(
+        critic.iter().any(|name| started.tensors[*name].values != source.tensors[*name].values),
+        "an exported policy has no critic: the new run's critic is freshly initialised"
+    );
+    let _ = std::fs::remove_dir_all(source_dir);
     let _ = std::fs::remove_dir_all(run_dir);
 }
 

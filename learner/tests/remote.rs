@@ -264,6 +264,7 @@ fn training_runs_through_the_real_service_with_an_actor() {
         num_envs: config.env.num_envs,
         threads: 1,
         max_backoff: Duration::from_millis(200),
+        tls: None,
     };
     let actor = server.runtime.spawn(client::run(options, stopped));
     let mut runner = Runner::with_hub(config.clone(), None, server.hub.clone()).unwrap();

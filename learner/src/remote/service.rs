@@ -15,6 +15,7 @@ use thermoloco_proto::v1::{
 use tokio_stream::wrappers::{TcpListenerStream, WatchStream};
 use tokio_stream::{Stream, StreamExt};
 use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{Identity, ServerTlsConfig};
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::remote::hub::{Hub, Published};
@@ -147,12 +148,45 @@ impl Learner for LearnerService {
     }
 }
 
+/// The learner's TLS identity: a PEM certificate chain and its PEM private key.
+#[derive(Clone)]
+pub struct ServerTls {
+    /// PEM certificate chain, the learner's own certificate first.
+    pub certificate_pem: Vec<u8>,
+    /// PEM private key of that certificate.
+    pub key_pem: Vec<u8>,
+}
+
+impl ServerTls {
+    /// tonic's TLS settings for this identity.
+    fn config(&self) -> ServerTlsConfig {
+        ServerTlsConfig::new().identity(Identity::from_pem(&self.certificate_pem, &self.key_pem))
+    }
+
+    /// Checks that the certificate and key parse and belong together, before anything is served.
+    pub fn check(&self) -> Result<(), tonic::transport::Error> {
+        tonic::transport::Server::builder().tls_config(self.config()).map(|_| ())
+    }
+}
+
 /// Serves the Learner service on `listener` until `shutdown` completes; every RPC needs `token`;
-/// messages up to `max_message_bytes`.
+/// messages up to `max_message_bytes`; plain HTTP/2 (see [`serve_with_tls`]).
 pub async fn serve(
     listener: tokio::net::TcpListener,
     slot: Arc<HubSlot>,
     token: String,
+    max_message_bytes: usize,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), tonic::transport::Error> {
+    serve_with_tls(listener, slot, token, None, max_message_bytes, shutdown).await
+}
+
+/// [`serve`], over TLS when `tls` is given.
+pub async fn serve_with_tls(
+    listener: tokio::net::TcpListener,
+    slot: Arc<HubSlot>,
+    token: String,
+    tls: Option<ServerTls>,
     max_message_bytes: usize,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), tonic::transport::Error> {
@@ -161,7 +195,11 @@ pub async fn serve(
         .max_decoding_message_size(limit)
         .max_encoding_message_size(limit.max(64 * 1024 * 1024));
     let service = InterceptedService::new(server, BearerCheck::new(&token));
-    tonic::transport::Server::builder()
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &tls {
+        builder = builder.tls_config(tls.config())?;
+    }
+    builder
         .initial_stream_window_size(8 * 1024 * 1024)
         .initial_connection_window_size(16 * 1024 * 1024)
         .http2_keepalive_interval(Some(Duration::from_secs(5)))
