@@ -179,6 +179,29 @@ impl RobotDescription {
         self.links.iter().position(|link| &link.name == parent)
     }
 
+    /// Base height above flat ground at which the robot, level and in its default pose q0, has its
+    /// lowest foot just touching the ground, m (forward kinematics of q0). A1: 0.302.
+    pub fn standing_height(&self) -> f32 {
+        use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+        let mut frames: Vec<Isometry3<f32>> = Vec::with_capacity(self.links.len());
+        for (index, link) in self.links.iter().enumerate() {
+            let parent = self.parent_index(index).map_or_else(Isometry3::identity, |parent| frames[parent]);
+            let joint = &link.joint;
+            let axis = Unit::new_normalize(Vector3::from(joint.axis));
+            let local = Isometry3::from_parts(
+                Translation3::from(Vector3::from(joint.origin)),
+                UnitQuaternion::from_axis_angle(&axis, joint.default),
+            );
+            frames.push(parent * local);
+        }
+        let lowest_point = |foot_index: usize| {
+            let foot = &self.feet[foot_index];
+            let centre = frames[self.foot_link_index(foot_index)] * Point3::from(Vector3::from(foot.offset));
+            -centre.z + foot.radius
+        };
+        (0..self.feet.len()).map(lowest_point).fold(0.0, f32::max)
+    }
+
     /// Index of the link that carries foot `foot_index`.
     pub fn foot_link_index(&self, foot_index: usize) -> usize {
         let link = &self.feet[foot_index].link;
@@ -238,6 +261,11 @@ mod tests {
     fn a1_matches_the_published_numbers() {
         let robot = RobotDescription::a1();
         assert_eq!(robot.num_joints(), 12);
+        // Sagittal leg height h = 0.2 cos(0.8) + 0.2 cos(0.8 - 1.5) (thigh, calf), rolled by the
+        // hip's 0.1 rad about x with the thigh 0.08505 m off the hip axis, plus the foot radius.
+        let sagittal = 0.2 * 0.8f32.cos() + 0.2 * 0.7f32.cos();
+        let expected = sagittal * 0.1f32.cos() - 0.08505 * 0.1f32.sin() + 0.02;
+        assert!((robot.standing_height() - expected).abs() < 1e-4, "standing {}", robot.standing_height());
         assert!((robot.total_mass() - 12.453).abs() < 1e-3, "total {}", robot.total_mass());
         for link in &robot.links {
             assert_eq!(link.joint.torque_limit, 33.5);

@@ -29,11 +29,13 @@ pub struct WalkCheck {
     pub terrain: TerrainKind,
     /// Walk duration, s.
     pub duration_s: f32,
+    /// Base height at the start, m (default: standing on the ground, [`standing_spawn_height`]).
+    pub spawn_height_m: Option<f32>,
 }
 
 impl Default for WalkCheck {
     fn default() -> Self {
-        Self { robots: 64, speed: 0.5, seed: 0, terrain: TerrainKind::Flat, duration_s: 20.0 }
+        Self { robots: 64, speed: 0.5, seed: 0, terrain: TerrainKind::Flat, duration_s: 20.0, spawn_height_m: None }
     }
 }
 
@@ -46,6 +48,10 @@ pub struct WalkReport {
     pub mean_speed: f32,
     /// Robots whose episode terminated (base contact or tilt).
     pub terminations: usize,
+    /// The terminations by reason (`base_contact`, `link_contact`, `tilt`, `blow_up`).
+    pub termination_reasons: std::collections::BTreeMap<String, usize>,
+    /// Time of the earliest termination, s (none when no robot terminated).
+    pub first_termination_s: Option<f32>,
     /// Fraction of robot-steps with the base tilted less than 25 degrees.
     pub upright_fraction: f32,
     /// Whether the walking check passes.
@@ -81,6 +87,11 @@ fn policy_of(found: &checkpoint::Checkpoint) -> Result<(NominalPolicy, crate::Tr
     Ok((NominalPolicy::from_tensors(shape, &tensors)?, config))
 }
 
+/// Standing on the ground in the default pose, no drop: the A1's feet 5 mm above flat ground.
+pub fn standing_spawn_height() -> f32 {
+    thermoloco_envs::RobotDescription::a1().standing_height() + 0.005
+}
+
 /// Runs the walking check with `policy` (trained under `trained`'s env settings).
 pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCheck) -> Result<WalkReport> {
     let mut env = EnvConfig {
@@ -93,7 +104,7 @@ pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCh
         control: trained.env.control.clone(),
         observations: trained.env.observations.clone(),
         rewards: trained.env.rewards.clone(),
-        spawn_height_m: Some(0.30),
+        spawn_height_m: Some(check.spawn_height_m.unwrap_or_else(standing_spawn_height)),
         ..EnvConfig::default()
     };
     env.commands.lin_vel_x = [check.speed, check.speed];
@@ -128,14 +139,26 @@ pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCh
             }
         }
     }
-    let terminations =
-        rollout.reports.iter().filter(|report| report.reason != thermoloco_envs::EndReason::TimeOut).count();
+    let failures: Vec<_> =
+        rollout.reports.iter().filter(|report| report.reason != thermoloco_envs::EndReason::TimeOut).collect();
+    let terminations = failures.len();
+    let mut termination_reasons = std::collections::BTreeMap::new();
+    for report in &failures {
+        let reason = serde_json::to_value(report.reason).ok().and_then(|value| value.as_str().map(str::to_string));
+        *termination_reasons.entry(reason.unwrap_or_default()).or_insert(0) += 1;
+    }
+    let first_termination_s = failures
+        .iter()
+        .map(|report| report.length_steps as f32 * trained.env.policy_dt())
+        .min_by(|left, right| left.total_cmp(right));
     let mean_speed_error = (error_sum / counted.max(1) as f64) as f32;
     let upright_fraction = upright as f32 / (steps * check.robots).max(1) as f32;
     Ok(WalkReport {
         mean_speed_error,
         mean_speed: (speed_sum / counted.max(1) as f64) as f32,
         terminations,
+        termination_reasons,
+        first_termination_s,
         upright_fraction,
         passed: mean_speed_error < 0.1 && terminations == 0 && upright_fraction >= 1.0,
         check: check.clone(),

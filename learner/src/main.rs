@@ -94,6 +94,9 @@ enum EvalCommand {
         /// Terrain: flat, nearly_flat, stairs_course, slope_course.
         #[arg(long, default_value = "flat")]
         terrain: String,
+        /// Base height at the start, m (default: standing on the ground in the default pose, no drop).
+        #[arg(long)]
+        spawn_height: Option<f32>,
         /// Where to write the JSON report.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -347,9 +350,13 @@ fn eval_walk(
     speed: f32,
     seed: u64,
     terrain: &str,
+    spawn_height_m: Option<f32>,
     json: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     use thermoloco_envs::terrain::TerrainKind;
+    if spawn_height_m.is_some_and(|height| !(height.is_finite() && (0.1..=2.0).contains(&height))) {
+        bail!("--spawn-height must be between 0.1 and 2 m");
+    }
     let terrain = match terrain {
         "flat" => TerrainKind::Flat,
         "nearly_flat" => TerrainKind::NearlyFlat,
@@ -361,7 +368,8 @@ fn eval_walk(
         bail!("--robots must be at least 1");
     }
     let (loaded, trained) = thermoloco_learner::eval::load_policy(policy)?;
-    let check = thermoloco_learner::eval::WalkCheck { robots, speed, seed, terrain, ..Default::default() };
+    let check =
+        thermoloco_learner::eval::WalkCheck { robots, speed, seed, terrain, spawn_height_m, ..Default::default() };
     let report = thermoloco_learner::eval::walk(&loaded, &trained, &check)?;
     let text = serde_json::to_string_pretty(&report)?;
     println!("{text}");
@@ -433,8 +441,8 @@ fn main() -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Eval { command: EvalCommand::Walk { policy, robots, speed, seed, terrain, json } } => {
-            eval_walk(&policy, robots, speed, seed, &terrain, json.as_deref())
+        Command::Eval { command: EvalCommand::Walk { policy, robots, speed, seed, terrain, spawn_height, json } } => {
+            eval_walk(&policy, robots, speed, seed, &terrain, spawn_height, json.as_deref())
         }
         Command::Eval { command: EvalCommand::Sweep { run_dir, robots, speed, seed, all, stride, json } } => {
             eval_sweep(&run_dir, robots, speed, seed, all, stride, json.as_deref())
