@@ -15,6 +15,7 @@ fn ppo_improves_the_standing_task() {
     config.threads = 2;
     config.checkpoint_every = 1000;
     config.env.num_envs = 256;
+    config.ppo.steps_per_env = 24;
     config.env.terrain = TerrainConfig::flat();
     config.env.randomization = RandomizationConfig::none();
     config.env.commands.lin_vel_x = [0.0, 0.0];

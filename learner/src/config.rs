@@ -137,7 +137,10 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
-    /// Fits this 2-core machine: 512 envs on the terrain grid, 24 steps per env.
+    /// Fits this 2-core machine: 512 envs on the terrain grid, HIMLoco's 100 steps per env.
+    /// Measured (BENCHMARKS.md, session 3): with legged_gym's 24 steps, 512 envs give PPO minibatches
+    /// of 3,072 samples, one Adam step moves the KL past twice its target, and the adaptive rate sits at
+    /// 1e-5; with 100 the paper's recipe on flat ground first walked at 36.9 min instead of not in 60.
     pub fn laptop() -> Self {
         let mut env = EnvConfig { num_envs: 512, ..EnvConfig::default() };
         env.terrain.kind = TerrainKind::Grid;
@@ -147,12 +150,12 @@ impl TrainConfig {
             seed: 1,
             threads: 0,
             run_dir: PathBuf::from("runs/laptop"),
-            checkpoint_every: 50,
+            checkpoint_every: 10,
             keep_checkpoints: 5,
             device: "cpu".into(),
             env,
             networks: NetworkConfig::default(),
-            ppo: PpoConfig::default(),
+            ppo: PpoConfig { steps_per_env: 100, ..PpoConfig::default() },
             him: HimConfig::default(),
             curriculum: CurriculumConfig::default(),
             budget: BudgetConfig::default(),
@@ -176,7 +179,7 @@ impl TrainConfig {
 
     /// The paper's recipe on flat ground (issue 5's second run): nominal stage with the HIM estimator,
     /// Kp 40 / Kd 1, Table I rewards, the paper's randomisation, commands vx in [-1, 1], vy in
-    /// [-0.5, 0.5], yaw rate in [-1, 1], no terrain curriculum.
+    /// [-0.5, 0.5], yaw rate in [-1, 1], no terrain curriculum; 100 steps per env (the laptop's).
     pub fn flat() -> Self {
         let mut config = Self::laptop();
         config.run_dir = PathBuf::from("runs/flat");
@@ -184,7 +187,7 @@ impl TrainConfig {
         config.env.commands.lin_vel_y = [-0.5, 0.5];
         config.env.commands.ang_vel_yaw = [-1.0, 1.0];
         config.curriculum.terrain = false;
-        config.checkpoint_every = 25;
+        config.checkpoint_every = 5;
         config
     }
 
@@ -192,7 +195,7 @@ impl TrainConfig {
     /// base velocity observed (48-value frame, no estimator), the critic on the same frame, Kp 20 /
     /// Kd 0.5, legged_gym's flat rewards with the total clipped at zero, friction and pushes only,
     /// commands U[-1, 1] on all three axes without a curriculum, termination on trunk, hip or thigh
-    /// contact and tilt beyond 60 degrees.
+    /// contact and tilt beyond 60 degrees; legged_gym's 24 steps per env.
     pub fn legged_gym_flat() -> Self {
         let mut config = Self::laptop();
         config.run_dir = PathBuf::from("runs/legged_gym_flat");
@@ -226,6 +229,7 @@ impl TrainConfig {
             ..Default::default()
         };
         config.him.enabled = false;
+        config.ppo.steps_per_env = 24;
         config.curriculum.terrain = false;
         config.curriculum.commands = false;
         config.checkpoint_every = 10;
