@@ -364,7 +364,7 @@ mod tests {
         }
         let paper = TrainConfig::paper();
         assert_eq!(paper.nominal_iterations(), 6000);
-        assert_eq!(paper.samples_per_iteration(), 4096 * 24);
+        assert_eq!(paper.samples_per_iteration(), 4096 * 100);
     }
 
     #[test]
