@@ -144,8 +144,7 @@ pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCh
     let terminations = failures.len();
     let mut termination_reasons = std::collections::BTreeMap::new();
     for report in &failures {
-        let reason = serde_json::to_value(report.reason).ok().and_then(|value| value.as_str().map(str::to_string));
-        *termination_reasons.entry(reason.unwrap_or_default()).or_insert(0) += 1;
+        *termination_reasons.entry(thermoloco_actor::wire::reason_name(report.reason).to_string()).or_insert(0) += 1;
     }
     let first_termination_s = failures
         .iter()

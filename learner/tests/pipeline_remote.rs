@@ -7,16 +7,16 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use thermoloco_actor::client::{self, ActorOptions};
+use thermoloco_learner::checkpoint;
 use thermoloco_learner::pipeline::{self, Rollouts};
 use thermoloco_learner::remote::{service, HubSlot};
-use thermoloco_learner::{checkpoint, TrainConfig};
+
+mod common;
+use common::smoke;
 
 #[test]
 fn every_stage_trains_on_remote_rollouts() {
-    let mut config = TrainConfig::smoke();
-    config.run_dir = std::env::temp_dir().join(format!("thermoloco-pipeline-remote-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&config.run_dir);
-    config.threads = 1;
+    let config = smoke("pipeline-remote");
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
     let slot = Arc::new(HubSlot::default());
     let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0")).unwrap();

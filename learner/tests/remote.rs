@@ -20,13 +20,8 @@ use thermoloco_learner::{Runner, TrainConfig};
 use thermoloco_proto::v1::learner_client::LearnerClient;
 use thermoloco_proto::v1::{HeartbeatRequest, RegisterRequest, RolloutChunk};
 
-fn smoke(name: &str) -> TrainConfig {
-    let mut config = TrainConfig::smoke();
-    config.run_dir = std::env::temp_dir().join(format!("thermoloco-remote-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&config.run_dir);
-    config.threads = 1;
-    config
-}
+mod common;
+use common::smoke;
 
 fn policy_of(config: &TrainConfig) -> NominalPolicy {
     Runner::new(config.clone(), None).unwrap().export_policy().unwrap()

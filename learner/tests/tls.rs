@@ -8,8 +8,11 @@ use std::time::Duration;
 use thermoloco_actor::client::{self, ActorOptions, ClientTls};
 use thermoloco_learner::remote::service::{self, ServerTls};
 use thermoloco_learner::remote::{Hub, HubSlot};
-use thermoloco_learner::{Runner, TrainConfig};
+use thermoloco_learner::Runner;
 use thermoloco_proto::v1::RegisterRequest;
+
+mod common;
+use common::smoke;
 
 fn self_signed() -> (Vec<u8>, Vec<u8>) {
     let certified = rcgen::generate_simple_self_signed(vec!["localhost".to_string()]).unwrap();
@@ -22,10 +25,7 @@ fn register_request() -> RegisterRequest {
 
 #[test]
 fn tls_serves_trusting_actors_and_refuses_everyone_else() {
-    let mut config = TrainConfig::smoke();
-    config.run_dir = std::env::temp_dir().join(format!("thermoloco-tls-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&config.run_dir);
-    config.threads = 1;
+    let config = smoke("tls");
     let (certificate_pem, key_pem) = self_signed();
     let tls = ServerTls { certificate_pem: certificate_pem.clone(), key_pem };
     tls.check().unwrap();
