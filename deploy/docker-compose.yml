@@ -17,8 +17,13 @@ services:
       - /data/run
       - --token-file
       - /run/secrets/thermoloco_token
+      - --metrics-listen
+      - 0.0.0.0:9100
     environment:
       - RUST_LOG=${RUST_LOG:-info}
+    # Prometheus scrape endpoint (http://learner:9100/metrics) for a Prometheus on this network.
+    expose:
+      - "9100"
     volumes:
       - checkpoints:/data
       - ${THERMOLOCO_CONFIG_DIR:-./config}:/config:ro

@@ -3,7 +3,8 @@
 //! straggler rule and the restarted actor rejoins; SIGSTOP an actor past the deadline: the learner
 //! goes on, and after SIGCONT the actor's stale chunks are rejected and it catches up; kill -9 the
 //! learner: restarted on the same port it resumes from its last checkpoint, the actors reconnect by
-//! themselves, and no iteration is counted twice.
+//! themselves, and no iteration is counted twice. The learner's Prometheus endpoint reports the
+//! iterations and the dropped sessions.
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -53,6 +54,8 @@ heartbeat_timeout_s = 1.5
 struct Cluster {
     dir: PathBuf,
     port: u16,
+    /// The learner's Prometheus endpoint (a new port at each start).
+    metrics_port: u16,
     learner: Option<Child>,
     actors: Vec<Option<Child>>,
 }
@@ -63,7 +66,7 @@ impl Cluster {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("config.toml"), CONFIG).unwrap();
-        Self { dir, port: free_port(), learner: None, actors: vec![None, None] }
+        Self { dir, port: free_port(), metrics_port: 0, learner: None, actors: vec![None, None] }
     }
 
     fn start_learner(&mut self) {
@@ -72,8 +75,10 @@ impl Cluster {
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_millis()
         );
         let log = std::fs::File::create(self.dir.join(name)).unwrap();
+        self.metrics_port = free_port();
         let child = Command::new(binary("thermoloco"))
-            .args(["learner", "--listen", &format!("127.0.0.1:{}", self.port), "--config"])
+            .args(["learner", "--listen", &format!("127.0.0.1:{}", self.port)])
+            .args(["--metrics-listen", &format!("127.0.0.1:{}", self.metrics_port), "--config"])
             .arg(self.dir.join("config.toml"))
             .args(["--run-dir"])
             .arg(self.dir.join("run"))
@@ -114,6 +119,20 @@ impl Cluster {
             .filter_map(|line| serde_json::from_str::<serde_json::Value>(line).ok())
             .map(|row| (row["iteration"].as_u64().unwrap(), row["gather"]["actors"].as_u64().unwrap()))
             .collect()
+    }
+
+    /// The value of the Prometheus sample `name{stage="nominal"}` the learner serves now.
+    fn scrape(&self, name: &str) -> f64 {
+        use std::io::{Read, Write};
+        let mut stream = std::net::TcpStream::connect(("127.0.0.1", self.metrics_port)).unwrap();
+        stream.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n").unwrap();
+        let mut text = String::new();
+        stream.read_to_string(&mut text).unwrap();
+        assert!(text.starts_with("HTTP/1.1 200"), "metrics endpoint: {text}");
+        let prefix = format!("{name}{{stage=\"nominal\"}} ");
+        let line = text.lines().find(|line| line.starts_with(&prefix));
+        let line = line.unwrap_or_else(|| panic!("no {prefix} in the metrics:\n{text}"));
+        line[prefix.len()..].trim().parse().unwrap()
     }
 
     fn wait_for(&self, what: &str, timeout_s: u64, done: impl Fn(&[(u64, u64)]) -> bool) -> Vec<(u64, u64)> {
@@ -160,8 +179,9 @@ fn actors_and_learner_survive_kills_and_stops() {
     let start = cluster.wait_for("3 iterations with both actors", 120, |rows| count_with_both(rows, 0) >= 3);
 
     // kill -9 an actor while it collects: iterations go on without it, then with it again.
-    let victim = cluster.actors[0].take().unwrap();
+    let mut victim = cluster.actors[0].take().unwrap();
     cluster.signal(&victim, "-KILL");
+    victim.wait().unwrap();
     let killed_at = last(&start);
     let rows = cluster
         .wait_for("iterations after the kill", 60, |rows| rows.iter().any(|row| row.0 > killed_at && row.1 == 1));
@@ -178,11 +198,21 @@ fn actors_and_learner_survive_kills_and_stops() {
     cluster.signal(&stopped, "-CONT");
     cluster.actors[1] = Some(stopped);
     let resumed = last(&rows);
-    cluster.wait_for("the stopped actor catching up", 60, |rows| count_with_both(rows, resumed) >= 2);
+    let rows = cluster.wait_for("the stopped actor catching up", 60, |rows| count_with_both(rows, resumed) >= 2);
+
+    // The Prometheus endpoint tells the same story: iterations, waiting, lag and dropped sessions.
+    let iteration = cluster.scrape("thermoloco_iteration");
+    assert!(iteration >= last(&rows) as f64, "metrics at iteration {iteration}, the log at {}", last(&rows));
+    // The killed actor and the stopped one (which outlived its heartbeat timeout) were dropped.
+    assert!(cluster.scrape("thermoloco_sessions_dropped_total") >= 2.0, "the dropped sessions are not counted");
+    assert!(cluster.scrape("thermoloco_chunks_accepted_total") > 0.0);
+    assert!(cluster.scrape("thermoloco_gather_wait_seconds") >= 0.0);
+    assert_eq!(cluster.scrape("thermoloco_policy_lag_max"), 0.0, "synchronous PPO uses no lagging rollout");
 
     // kill -9 the learner: restarted, it resumes and the actors come back by themselves.
-    let learner = cluster.learner.take().unwrap();
+    let mut learner = cluster.learner.take().unwrap();
     cluster.signal(&learner, "-KILL");
+    learner.wait().unwrap();
     let before_restart = last(&cluster.iterations());
     cluster.start_learner();
     let rows = cluster

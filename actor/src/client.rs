@@ -7,7 +7,9 @@ use std::time::Duration;
 
 use thermoloco_envs::{EnvConfig, ObservationLayout, Stage, VecEnv};
 use thermoloco_proto::v1::learner_client::LearnerClient;
-use thermoloco_proto::v1::{HeartbeatRequest, PolicyRequest, PolicyUpdate, RegisterReply, RegisterRequest};
+use thermoloco_proto::v1::{
+    HeartbeatRequest, PolicyRequest, PolicyUpdate, RegisterReply, RegisterRequest, RolloutAck, RolloutChunk,
+};
 use thermoloco_proto::{decode_any_f32, v1::Tensor as WireTensor};
 use tokio::sync::watch;
 use tonic::metadata::MetadataValue;
@@ -17,7 +19,7 @@ use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 use crate::error::{ActorError, Result};
 use crate::mlp::{NamedTensors, Tensor};
 use crate::policy::{NominalPolicy, PolicyShape, ResidualPolicy};
-use crate::rollout::RolloutWorker;
+use crate::rollout::{Rollout, RolloutWorker};
 use crate::wire::{self, ChunkHeader};
 
 /// How an actor finds and talks to its learner.
@@ -48,6 +50,9 @@ pub struct ClientTls {
     /// Name the learner's certificate is issued for (default: the URL's host).
     pub domain: Option<String>,
 }
+
+/// Chunks an actor encodes ahead of the network before its stepping waits (backpressure).
+const CHUNKS_IN_FLIGHT: usize = 8;
 
 type Client = LearnerClient<InterceptedService<Channel, Bearer>>;
 
@@ -186,7 +191,7 @@ fn apply_curriculum(envs: &mut VecEnv, update: &PolicyUpdate) -> Result<()> {
         });
     }
     envs.set_terrain_levels(&levels)?;
-    let commands = update.commands.clone().unwrap_or_default();
+    let commands = update.commands.unwrap_or_default();
     envs.set_command_ranges(
         [commands.lin_vel_x_low, commands.lin_vel_x_high],
         [commands.lin_vel_y_low, commands.lin_vel_y_high],
@@ -261,28 +266,15 @@ async fn follow_policies(
         let policy = build_policy(reply, layout, &update, &mut frozen)?;
         let mut owned = worker.take().expect("the worker is back after each rollout");
         apply_curriculum(&mut owned.envs, &update)?;
-        let steps = reply.steps_per_env as usize;
-        let (owned, rollout) = tokio::task::spawn_blocking(move || {
-            let rollout = match &policy {
-                ActingPolicy::Nominal(policy) => owned.collect(policy, steps, false),
-                ActingPolicy::Residual(policy) => owned.collect_residual(policy, steps, false),
-            };
-            (owned, rollout)
-        })
-        .await
-        .map_err(|error| ActorError::Transport(error.to_string()))?;
-        let mut owned = owned;
-        let rollout = rollout?;
         let header = ChunkHeader {
             session: reply.session,
             policy_version: update.version,
             send_histories: update.send_histories,
             env_ids: reply.env_ids.clone(),
         };
-        let chunks = wire::encode(&rollout, layout, &header, reply.max_message_bytes as usize);
-        match client.rollouts(tokio_stream::iter(chunks)).await {
+        let (mut owned, result) = collect_and_send(client, owned, policy, layout, header, reply).await?;
+        match result {
             Ok(ack) => {
-                let ack = ack.into_inner();
                 tracing::debug!(version = update.version, accepted = ack.accepted, rejected = ack.rejected, reasons = ?ack.reasons, "rollout sent");
             }
             Err(status) => tracing::warn!(%status, version = update.version, "rollout refused"),
@@ -291,6 +283,76 @@ async fn follow_policies(
         *worker = Some(owned);
         if *shutdown.borrow() {
             return Ok(SessionEnd::Shutdown);
+        }
+    }
+}
+
+/// Collects one rollout on a blocking thread and streams its chunks to the learner while the envs
+/// are still stepping (each chunk leaves as soon as its steps are in), so that encoding, transfer
+/// and the learner's checks overlap the simulation. Returns the worker and the learner's answer.
+async fn collect_and_send(
+    client: &mut Client,
+    mut worker: RolloutWorker,
+    policy: ActingPolicy,
+    layout: &ObservationLayout,
+    header: ChunkHeader,
+    reply: &RegisterReply,
+) -> Result<(RolloutWorker, std::result::Result<RolloutAck, tonic::Status>)> {
+    let steps = reply.steps_per_env as usize;
+    let mut streamer =
+        wire::ChunkStreamer::new(layout, header, worker.envs.num_envs(), steps, reply.max_message_bytes as usize);
+    let (sender, receiver) = tokio::sync::mpsc::channel::<RolloutChunk>(CHUNKS_IN_FLIGHT);
+    let (abandon, abandoned) = watch::channel(false);
+    let mut outbox = Outbox { sender, abandoned, runtime: tokio::runtime::Handle::current(), open: true };
+    let collection = tokio::task::spawn_blocking(move || {
+        let mut send_ready = |rollout: &Rollout, steps_done: usize| {
+            if outbox.open {
+                outbox.send(streamer.ready(rollout, steps_done));
+            }
+        };
+        let rollout = match &policy {
+            ActingPolicy::Nominal(policy) => worker.collect_streaming(policy, steps, false, &mut send_ready),
+            ActingPolicy::Residual(policy) => worker.collect_residual_streaming(policy, steps, false, &mut send_ready),
+        };
+        if let (Ok(rollout), true) = (&rollout, outbox.open) {
+            outbox.send(streamer.finish(rollout));
+        }
+        (worker, rollout.map(|_| ()))
+    });
+    let answer =
+        client.rollouts(tokio_stream::wrappers::ReceiverStream::new(receiver)).await.map(|ack| ack.into_inner());
+    // The call can end before the last chunk (the learner refused one, or went away) while the
+    // transport still holds the request stream: release the collection from waiting on it.
+    let _ = abandon.send(true);
+    let (worker, collected) = collection.await.map_err(|error| ActorError::Transport(error.to_string()))?;
+    collected?;
+    Ok((worker, answer))
+}
+
+/// The collection thread's end of the chunk stream: waits while the stream is full, gives up for
+/// good once the Rollouts call is over (the rest of the rollout is then collected and dropped).
+struct Outbox {
+    sender: tokio::sync::mpsc::Sender<RolloutChunk>,
+    abandoned: watch::Receiver<bool>,
+    runtime: tokio::runtime::Handle,
+    /// Whether chunks still go out.
+    open: bool,
+}
+
+impl Outbox {
+    /// Sends `chunks` in order (blocking the collection thread while the stream is full).
+    fn send(&mut self, chunks: Vec<RolloutChunk>) {
+        for chunk in chunks {
+            let (sender, abandoned) = (&self.sender, &mut self.abandoned);
+            self.open = self.runtime.block_on(async {
+                tokio::select! {
+                    sent = sender.send(chunk) => sent.is_ok(),
+                    _ = abandoned.wait_for(|abandoned| *abandoned) => false,
+                }
+            });
+            if !self.open {
+                return;
+            }
         }
     }
 }

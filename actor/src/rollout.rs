@@ -80,12 +80,24 @@ impl RolloutWorker {
 
     /// Collects `steps` policy steps; `deterministic` acts with the means (evaluation).
     pub fn collect(&mut self, policy: &NominalPolicy, steps: usize, deterministic: bool) -> Result<Rollout> {
+        self.collect_streaming(policy, steps, deterministic, &mut |_, _| {})
+    }
+
+    /// [`Self::collect`], calling `after_step(rollout, steps_done)` after each step, so that the
+    /// steps so far can be sent while the next ones are simulated.
+    pub fn collect_streaming(
+        &mut self,
+        policy: &NominalPolicy,
+        steps: usize,
+        deterministic: bool,
+        after_step: &mut dyn FnMut(&Rollout, usize),
+    ) -> Result<Rollout> {
         let count = self.envs.num_envs();
         let layout = self.envs.layout().clone();
         let mut rollout = Rollout { steps, envs: count, std: policy.std.clone(), ..Rollout::default() };
         rollout.histories.reserve(steps * count * layout.history_size);
         rollout.critic.reserve(steps * count * layout.critic_size);
-        for _ in 0..steps {
+        for step in 0..steps {
             let buffers = self.envs.buffers();
             rollout.histories.extend_from_slice(&buffers.histories);
             rollout.critic.extend_from_slice(&buffers.critic);
@@ -103,6 +115,7 @@ impl RolloutWorker {
             rollout.actions.extend_from_slice(&actions);
             rollout.means.extend_from_slice(&output.mean);
             rollout.reports.extend(self.envs.drain_reports());
+            after_step(&rollout, step + 1);
         }
         rollout.last_critic = self.envs.buffers().critic.clone();
         Ok(rollout)
@@ -112,6 +125,17 @@ impl RolloutWorker {
 impl RolloutWorker {
     /// Stage 2: the frozen nominal acts with its mean, the residual policy samples its correction.
     pub fn collect_residual(&mut self, policy: &ResidualPolicy, steps: usize, deterministic: bool) -> Result<Rollout> {
+        self.collect_residual_streaming(policy, steps, deterministic, &mut |_, _| {})
+    }
+
+    /// [`Self::collect_residual`] with an `after_step(rollout, steps_done)` call after each step.
+    pub fn collect_residual_streaming(
+        &mut self,
+        policy: &ResidualPolicy,
+        steps: usize,
+        deterministic: bool,
+        after_step: &mut dyn FnMut(&Rollout, usize),
+    ) -> Result<Rollout> {
         let count = self.envs.num_envs();
         let layout = self.envs.layout().clone();
         let (critic_latent, _) = layout.critic_block("latent").expect("the residual critic has a latent block");
@@ -124,7 +148,7 @@ impl RolloutWorker {
             }
             filled
         };
-        for _ in 0..steps {
+        for step in 0..steps {
             let buffers = self.envs.buffers();
             let output = policy.forward(&buffers.histories, &buffers.residual, count);
             let latent = policy.nominal.encode(&buffers.histories, count).1;
@@ -147,6 +171,7 @@ impl RolloutWorker {
             rollout.actions.extend_from_slice(&actions);
             rollout.means.extend_from_slice(&output.mean);
             rollout.reports.extend(self.envs.drain_reports());
+            after_step(&rollout, step + 1);
         }
         let buffers = self.envs.buffers();
         let latent = policy.nominal.encode(&buffers.histories, count).1;

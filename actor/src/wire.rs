@@ -69,46 +69,119 @@ pub fn encode(
     header: &ChunkHeader,
     max_bytes: usize,
 ) -> Vec<RolloutChunk> {
-    let (steps, envs) = (rollout.steps, rollout.envs);
-    debug_assert_eq!(header.env_ids.len(), envs);
-    // The residual stage sends its inputs whole; the other stages send frames and, when asked, the
-    // histories before the first step.
-    let send_histories = header.send_histories && layout.stage != Stage::Residual;
-    let once = if send_histories { envs * layout.history_size * 4 } else { 0 } + envs * layout.critic_size * 4;
-    // Headroom for protobuf framing, names and episode stats.
-    let budget = max_bytes.saturating_sub(once + 64 * 1024 + rollout.reports.len() * 64);
-    let steps_per_chunk = (budget / step_bytes(layout, envs).max(1)).clamp(1, steps.max(1));
-    let mut chunks = Vec::new();
-    let mut first = 0;
-    while first < steps {
-        let count = steps_per_chunk.min(steps - first);
+    ChunkStreamer::new(layout, header.clone(), rollout.envs, rollout.steps, max_bytes).finish(rollout)
+}
+
+/// Encodes a rollout while it is being collected: [`Self::ready`] after each step gives the chunks
+/// whose steps are all in, [`Self::finish`] the rest once the rollout is complete. The chunks are
+/// the same whole-step chunks below the byte limit that [`encode`] makes at the end.
+#[derive(Debug, Clone)]
+pub struct ChunkStreamer {
+    layout: ObservationLayout,
+    header: ChunkHeader,
+    envs: usize,
+    total_steps: usize,
+    max_bytes: usize,
+    /// Whether the histories before step 0 go with the first chunk.
+    send_histories: bool,
+    /// Steps per chunk before the last one.
+    steps_per_chunk: usize,
+    /// Steps already encoded.
+    sent_steps: usize,
+}
+
+/// Headroom of a chunk for protobuf framing and tensor names, bytes.
+const FRAMING_BYTES: usize = 64 * 1024;
+/// Most bytes one finished episode's stats take on the wire.
+const EPISODE_BYTES: usize = 64;
+
+impl ChunkStreamer {
+    /// A streamer for a rollout of `total_steps` steps of `envs` envs.
+    pub fn new(
+        layout: &ObservationLayout,
+        header: ChunkHeader,
+        envs: usize,
+        total_steps: usize,
+        max_bytes: usize,
+    ) -> Self {
+        debug_assert_eq!(header.env_ids.len(), envs);
+        // The residual stage sends its inputs whole; the other stages send frames and, when asked,
+        // the histories before the first step.
+        let send_histories = header.send_histories && layout.stage != Stage::Residual;
+        let once = if send_histories { envs * layout.history_size * 4 } else { 0 } + envs * layout.critic_size * 4;
+        let budget = max_bytes.saturating_sub(once + FRAMING_BYTES);
+        let steps_per_chunk = (budget / step_bytes(layout, envs).max(1)).clamp(1, total_steps.max(1));
+        Self {
+            layout: layout.clone(),
+            header,
+            envs,
+            total_steps,
+            max_bytes,
+            send_histories,
+            steps_per_chunk,
+            sent_steps: 0,
+        }
+    }
+
+    /// The full chunks among the first `steps_done` steps of `rollout` not sent yet; the steps of the
+    /// last chunk wait for [`Self::finish`].
+    pub fn ready(&mut self, rollout: &Rollout, steps_done: usize) -> Vec<RolloutChunk> {
+        let mut chunks = Vec::new();
+        while self.sent_steps + self.steps_per_chunk <= steps_done
+            && self.sent_steps + self.steps_per_chunk < self.total_steps
+        {
+            chunks.push(self.chunk(rollout, self.steps_per_chunk, false));
+        }
+        chunks
+    }
+
+    /// The chunks of the complete `rollout` not sent yet, the last one with the bootstrap critic
+    /// observations and the finished episodes.
+    pub fn finish(mut self, rollout: &Rollout) -> Vec<RolloutChunk> {
+        debug_assert_eq!(rollout.steps, self.total_steps);
+        let episode_bytes = rollout.reports.len() * EPISODE_BYTES;
+        let once = self.envs * self.layout.critic_size * 4 + episode_bytes;
+        let last_budget = self.max_bytes.saturating_sub(once + FRAMING_BYTES);
+        let last_steps = (last_budget / step_bytes(&self.layout, self.envs).max(1)).clamp(1, self.steps_per_chunk);
+        let mut chunks = Vec::new();
+        while self.total_steps - self.sent_steps > last_steps {
+            let count = self.steps_per_chunk.min(self.total_steps - self.sent_steps - last_steps);
+            chunks.push(self.chunk(rollout, count, false));
+        }
+        if self.sent_steps < self.total_steps || self.total_steps == 0 {
+            chunks.push(self.chunk(rollout, self.total_steps - self.sent_steps, true));
+        }
+        chunks
+    }
+
+    /// The chunk of the next `count` steps.
+    fn chunk(&mut self, rollout: &Rollout, count: usize, last: bool) -> RolloutChunk {
+        let (first, envs, layout) = (self.sent_steps, self.envs, &self.layout);
         let mut tensors = step_tensors(rollout, layout, first, count);
-        if first == 0 && send_histories {
+        if first == 0 && self.send_histories {
             tensors.push(f32_tensor(
                 "histories",
                 &[envs, layout.history_size],
                 &rollout.histories[..envs * layout.history_size],
             ));
         }
-        let last = first + count == steps;
         let mut episodes = Vec::new();
         if last {
             tensors.push(f32_tensor("last_critic", &[envs, layout.critic_size], &rollout.last_critic));
-            episodes = rollout.reports.iter().map(|report| stats(report, &header.env_ids)).collect();
+            episodes = rollout.reports.iter().map(|report| stats(report, &self.header.env_ids)).collect();
         }
-        chunks.push(RolloutChunk {
-            session: header.session,
-            policy_version: header.policy_version,
+        self.sent_steps += count;
+        RolloutChunk {
+            session: self.header.session,
+            policy_version: self.header.policy_version,
             first_step: first as u32,
             num_steps: count as u32,
             tensors,
             episodes,
             last,
-            env_ids: header.env_ids.clone(),
-        });
-        first += count;
+            env_ids: self.header.env_ids.clone(),
+        }
     }
-    chunks
 }
 
 fn step_tensors(rollout: &Rollout, layout: &ObservationLayout, first: usize, count: usize) -> Vec<Tensor> {
@@ -117,7 +190,8 @@ fn step_tensors(rollout: &Rollout, layout: &ObservationLayout, first: usize, cou
     let mut tensors = Vec::with_capacity(10);
     let history = layout.history_size;
     if layout.stage == Stage::Residual {
-        let width = rollout.histories.len() / (rollout.steps * envs);
+        let width = layout.actor_size;
+        debug_assert!(rollout.histories.len() >= (first + count) * envs * width);
         tensors.push(f32_tensor("inputs", &[count, envs, width], &rollout.histories[range(width)]));
     } else {
         // The newest frame heads each history.

@@ -13,7 +13,7 @@ use thermoloco_actor::client::{self, ActorOptions};
 use thermoloco_learner::pipeline::{self, Rollouts, StageKind};
 use thermoloco_learner::remote::service::{self, ServerTls};
 use thermoloco_learner::remote::HubSlot;
-use thermoloco_learner::{IterationLog, Runner, TrainConfig};
+use thermoloco_learner::{telemetry, IterationLog, Runner, TrainConfig};
 
 use crate::{load_config, print_progress, TrainArgs};
 
@@ -74,7 +74,14 @@ fn run_pipeline(args: &TrainArgs, config: &TrainConfig, rollouts: &Rollouts) -> 
     std::fs::create_dir_all(&config.run_dir).with_context(|| format!("cannot create {}", config.run_dir.display()))?;
     let metrics_path = config.run_dir.join("metrics.jsonl");
     let mut metrics = std::fs::OpenOptions::new().create(true).append(true).open(&metrics_path)?;
-    let mut progress = |runner: &Runner, log: &IterationLog| print_progress(&mut metrics, runner, log);
+    let mut progress = |runner: &Runner, log: &IterationLog| {
+        print_progress(&mut metrics, runner, log);
+        let hub = match rollouts {
+            Rollouts::Remote(slot) => slot.current().ok(),
+            Rollouts::InProcess => None,
+        };
+        telemetry::record_iteration(runner.config.env.stage.name(), log, hub.as_ref().map(|hub| &hub.metrics));
+    };
     let Some(kind) = stage_kind(args)? else {
         println!("training the pipeline (nominal, residual, mtp, mtp fine-tuning) in {}", config.run_dir.display());
         pipeline::run_all_with(config, rollouts, &mut progress)?;
@@ -139,11 +146,16 @@ pub fn server_tls(certificate: Option<&Path>, key: Option<&Path>) -> anyhow::Res
 /// loopback port with local actors (`thermoloco train`); `--in-process` skips the transport.
 pub fn train(args: TrainArgs, listen: Option<String>, tls: Option<ServerTls>) -> anyhow::Result<()> {
     let config = configure(&args)?;
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    if let Some(address) = args.metrics_listen {
+        let endpoint = runtime.block_on(async { telemetry::serve(address) })?;
+        runtime.spawn(endpoint);
+        println!("metrics on http://{address}/metrics");
+    }
     if args.in_process {
         return run_pipeline(&args, &config, &Rollouts::InProcess);
     }
     let token = token(&args, listen.is_some())?;
-    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let address = listen.clone().unwrap_or_else(|| "127.0.0.1:0".into());
     let listener = runtime
         .block_on(tokio::net::TcpListener::bind(&address))

@@ -1,6 +1,7 @@
 //! thermoloco-learner: PPO on tch with the asymmetric actor-critic and the HIM estimator, the stage
 //! orchestration, curricula and checkpoints. Algorithms here know nothing of transport: rollouts come
-//! from a `thermoloco_actor::RolloutWorker` (in-process today).
+//! from a `thermoloco_actor::RolloutWorker` in process or from actors over gRPC (`remote`, a thin
+//! shell around the same loop).
 
 pub mod adam;
 pub mod bench;
@@ -18,6 +19,7 @@ pub mod remote;
 pub mod returns;
 pub mod runner;
 pub mod source;
+pub mod telemetry;
 pub mod weights;
 
 pub use config::TrainConfig;

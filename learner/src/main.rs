@@ -249,6 +249,10 @@ pub(crate) struct TrainArgs {
     /// File holding the bearer token (a Docker secret, say).
     #[arg(long, env = "THERMOLOCO_TOKEN_FILE")]
     token_file: Option<PathBuf>,
+    /// Serve Prometheus metrics (iteration figures, policy lag, waiting time, chunk counters) on
+    /// this address, e.g. 0.0.0.0:9100.
+    #[arg(long, env = "THERMOLOCO_METRICS_LISTEN")]
+    metrics_listen: Option<std::net::SocketAddr>,
 }
 
 #[derive(Subcommand, Debug)]

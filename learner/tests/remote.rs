@@ -43,11 +43,26 @@ fn learner_rebuilds_the_actors_observations_and_log_probs() {
     let mut dones = 0;
     let mut bytes = 0;
     for (round, send_histories) in [(0u64, true), (1, false), (2, false)] {
-        let rollout = worker.collect(&policy, steps, false).unwrap();
         let header = ChunkHeader { session: 7, policy_version: round, send_histories, env_ids: env_ids.clone() };
         let once = 6 * (layout.history_size + layout.critic_size) * 4;
-        let chunks = wire::encode(&rollout, &layout, &header, 64 * 1024 + once + 30_000);
-        assert!(chunks.len() > 1, "the limit splits the rollout");
+        let limit = 64 * 1024 + once + 30_000;
+        // The chunks leave while the envs step (as the actor process sends them); the last ones
+        // once the rollout is complete.
+        let mut streamer = wire::ChunkStreamer::new(&layout, header, 6, steps, limit);
+        let mut chunks = Vec::new();
+        let mut sent_before_the_end = 0;
+        let rollout = worker
+            .collect_streaming(&policy, steps, false, &mut |rollout, steps_done| {
+                chunks.extend(streamer.ready(rollout, steps_done));
+                if steps_done < steps {
+                    sent_before_the_end = chunks.len();
+                }
+            })
+            .unwrap();
+        chunks.extend(streamer.finish(&rollout));
+        assert!(sent_before_the_end > 0, "no chunk left before the last step");
+        assert!(chunks.len() > sent_before_the_end, "the last chunk waits for the end");
+        assert!(chunks.iter().all(|chunk| chunk.encoded_len() <= limit), "a chunk is over the limit");
         bytes += chunks.iter().map(|chunk| chunk.encoded_len()).sum::<usize>();
         let decoded: Vec<ChunkData> =
             chunks.iter().map(|chunk| chunk::decode(chunk, &shape, chunk.encoded_len()).unwrap()).collect();

@@ -10,7 +10,7 @@ pub mod service;
 
 use serde::{Deserialize, Serialize};
 
-pub use hub::{Hub, Published};
+pub use hub::{Hub, HubMetrics, Published};
 
 use std::sync::{Arc, RwLock};
 
