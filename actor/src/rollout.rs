@@ -159,14 +159,20 @@ impl RolloutWorker {
             rollout.rewards.extend_from_slice(&buffers.rewards);
             rollout.dones.extend_from_slice(&buffers.dones);
             rollout.time_outs.extend_from_slice(&buffers.time_outs);
-            // Next and terminal critic inputs get the latent of the new histories (after a reset:
-            // the first frame's), the same rule the learner uses when it rebuilds them.
-            let next_latent = policy.nominal.encode(&buffers.histories, count).1;
+            // Next critic inputs get the latent of the next histories; where the episode ended, the
+            // terminal critic input gets the latent of the history it ended with (the new episode's
+            // history only starts the next step).
+            let history_size = layout.history_size;
             let mut next = Vec::with_capacity(count * critic_size);
+            let mut next_histories = Vec::with_capacity(count * history_size);
             for env in 0..count {
-                let source = if buffers.dones[env] == 1 { &buffers.terminal_critic } else { &buffers.critic };
-                next.extend_from_slice(&source[env * critic_size..(env + 1) * critic_size]);
+                let ended = buffers.dones[env] == 1;
+                let critic = if ended { &buffers.terminal_critic } else { &buffers.critic };
+                next.extend_from_slice(&critic[env * critic_size..(env + 1) * critic_size]);
+                let history = if ended { &buffers.terminal_histories } else { &buffers.histories };
+                next_histories.extend_from_slice(&history[env * history_size..(env + 1) * history_size]);
             }
+            let next_latent = policy.nominal.encode(&next_histories, count).1;
             rollout.next_critic.extend(fill_critic(&next, &next_latent));
             rollout.actions.extend_from_slice(&actions);
             rollout.means.extend_from_slice(&output.mean);

@@ -135,6 +135,8 @@ pub struct EnvSlices<'a> {
     pub critic: &'a mut [f32],
     /// Critic observation of the state the episode ended in (valid where done), shape [critic_size].
     pub terminal_critic: &'a mut [f32],
+    /// Encoder history of the state the episode ended in (valid where done), shape [6 * frame_size].
+    pub terminal_history: &'a mut [f32],
     /// Reward of the step.
     pub reward: &'a mut f32,
     /// 1 where the episode ended at this step.
@@ -691,11 +693,13 @@ impl Env {
             // The terminal critic observation, for time-out bootstrapping and the HIM target.
             self.write_observations(shared, &kinematics, &mut out, false);
             out.terminal_critic.copy_from_slice(out.critic);
+            out.terminal_history.copy_from_slice(out.history);
         }
         self.reset(shared);
         self.observe_reset(shared, &mut out);
         if blow_up {
             out.terminal_critic.copy_from_slice(out.critic);
+            out.terminal_history.copy_from_slice(out.history);
         }
     }
 

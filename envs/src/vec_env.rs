@@ -24,6 +24,9 @@ pub struct StepBuffers {
     pub critic: Vec<f32>,
     /// Critic observations of the states episodes ended in (valid where `dones` is 1), shape [N, critic_size].
     pub terminal_critic: Vec<f32>,
+    /// Encoder histories of the states episodes ended in, the terminal frame first (valid where
+    /// `dones` is 1; `histories` then already holds the new episode's), shape [N, 6 * frame_size].
+    pub terminal_histories: Vec<f32>,
     /// Rewards, shape [N].
     pub rewards: Vec<f32>,
     /// 1 where an episode ended, shape [N].
@@ -69,6 +72,7 @@ impl VecEnv {
             temperatures: vec![0.0; count * NUM_JOINTS],
             critic: vec![0.0; count * layout.critic_size],
             terminal_critic: vec![0.0; count * layout.critic_size],
+            terminal_histories: vec![0.0; count * layout.history_size],
             rewards: vec![0.0; count],
             dones: vec![0; count],
             time_outs: vec![0; count],
@@ -86,6 +90,7 @@ impl VecEnv {
             temperatures,
             critic,
             terminal_critic,
+            terminal_histories,
             rewards,
             dones,
             time_outs,
@@ -103,13 +108,26 @@ impl VecEnv {
             .zip(residual_rows.drain(..))
             .zip(temperatures.chunks_exact_mut(NUM_JOINTS))
             .zip(critic.chunks_exact_mut(layout.critic_size))
-            .zip(terminal_critic.chunks_exact_mut(layout.critic_size))
+            .zip(
+                terminal_critic
+                    .chunks_exact_mut(layout.critic_size)
+                    .zip(terminal_histories.chunks_exact_mut(layout.history_size)),
+            )
             .zip(rewards.iter_mut())
             .zip(dones.iter_mut())
             .zip(time_outs.iter_mut())
             .map(
                 |(
-                    (((((((frame, history), residual), temperatures), critic), terminal_critic), reward), done),
+                    (
+                        (
+                            (
+                                ((((frame, history), residual), temperatures), critic),
+                                (terminal_critic, terminal_history),
+                            ),
+                            reward,
+                        ),
+                        done,
+                    ),
                     time_out,
                 )| EnvSlices {
                     frame,
@@ -118,6 +136,7 @@ impl VecEnv {
                     temperatures,
                     critic,
                     terminal_critic,
+                    terminal_history,
                     reward,
                     done,
                     time_out,

@@ -30,11 +30,16 @@ def load(path: str) -> tuple[list[float], list[float], list[float]]:
             wall.append(float(row["wall_s"]))
             samples.append(float(row["samples"]))
             frac.append(float(row["track_lin_frac"]) if row["track_lin_frac"] else None)
-    smooth = []
-    for index in range(len(frac)):
-        window = [value for value in frac[max(0, index - 9): index + 1] if value is not None]
-        smooth.append(sum(window) / len(window) if window else float("nan"))
-    return wall, samples, smooth
+    return wall, samples, trailing_mean(frac)
+
+
+def trailing_mean(values: list, window: int = 10) -> list[float]:
+    """Mean of each value and the window - 1 before it, skipping missing ones (None)."""
+    means = []
+    for index in range(len(values)):
+        present = [value for value in values[max(0, index - window + 1): index + 1] if value is not None]
+        means.append(sum(present) / len(present) if present else float("nan"))
+    return means
 
 
 def main() -> None:

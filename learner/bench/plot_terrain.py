@@ -14,6 +14,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from plot_curves import trailing_mean  # noqa: E402  (the script's folder is on sys.path)
 
 SERIES = [
     ("mean_terrain_level", "mean terrain level"),
@@ -31,12 +32,7 @@ def load(path: str) -> dict[str, list[float]]:
         columns["mean_terrain_level"].append(row["mean_terrain_level"])
         columns["vx_high"].append(row["lin_vel_x"][1])
         columns["track_lin_frac"].append(row["track_lin_frac"])
-    frac = columns["track_lin_frac"]
-    smooth = []
-    for index in range(len(frac)):
-        window = [value for value in frac[max(0, index - 9): index + 1] if value is not None]
-        smooth.append(sum(window) / len(window) if window else float("nan"))
-    columns["track_lin_frac"] = smooth
+    columns["track_lin_frac"] = trailing_mean(columns["track_lin_frac"])
     return columns
 
 
