@@ -148,7 +148,7 @@ impl ChunkStreamer {
             let count = self.steps_per_chunk.min(self.total_steps - self.sent_steps - last_steps);
             chunks.push(self.chunk(rollout, count, false));
         }
-        if self.sent_steps < self.total_steps || self.total_steps == 0 {
+        if self.sent_steps < self.total_steps {
             chunks.push(self.chunk(rollout, self.total_steps - self.sent_steps, true));
         }
         chunks
