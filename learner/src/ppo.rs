@@ -283,8 +283,7 @@ impl Ppo {
             &surrogate_loss + &value_loss * config.value_coefficient - &entropy_mean * config.entropy_coefficient;
         self.policy_optimiser.zero_grad();
         loss.backward();
-        self.policy_optimiser.clip_grad_norm(config.max_grad_norm);
-        self.policy_optimiser.step(self.learning_rate);
+        self.policy_optimiser.step_clipped(config.max_grad_norm, self.learning_rate);
         stats.surrogate_loss += surrogate_loss.double_value(&[]);
         stats.value_loss += value_loss.double_value(&[]);
         stats.entropy += entropy_mean.double_value(&[]);
@@ -322,8 +321,7 @@ impl Ppo {
         let loss = &estimation + &swap;
         self.estimator_optimiser.zero_grad();
         loss.backward();
-        self.estimator_optimiser.clip_grad_norm(self.him.max_grad_norm);
-        self.estimator_optimiser.step(self.learning_rate);
+        self.estimator_optimiser.step_clipped(self.him.max_grad_norm, self.learning_rate);
         stats.estimation_loss += estimation.double_value(&[]);
         stats.swap_loss += swap.double_value(&[]);
     }

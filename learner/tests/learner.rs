@@ -226,3 +226,23 @@ fn eval_walk_runs_on_the_shipped_default_policy() {
     assert_eq!(report["check"]["robots"].as_u64().unwrap(), 2);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn recorded_actor_inputs_reproduce_the_means_the_actor_acted_with() {
+    // PPO's old means and log-probabilities come from the actors' pure-Rust pass on the inputs they
+    // saw; the update recomputes them with tch from the recorded inputs. Any difference (a history
+    // recorded other than as acted on, around resets in particular) shows up as a KL before the
+    // first step and biases every update.
+    let mut runner = Runner::new(smoke(scratch("recorded-inputs")), None).unwrap();
+    let steps = 60;
+    let (rollout, _) = runner.source.collect(&runner.networks, steps, 0, &runner.curriculum).unwrap();
+    let networks: &NominalNetworks = runner.networks.nominal().unwrap();
+    let count = (rollout.steps * rollout.envs) as i64;
+    let histories = Tensor::from_slice(&rollout.histories).view([count, -1]);
+    let means: Vec<f32> =
+        Vec::try_from(tch::no_grad(|| networks.action_mean(&histories)).contiguous().view([-1])).unwrap();
+    let worst = rollout.means.iter().zip(&means).map(|(acted, recomputed)| (acted - recomputed).abs()).fold(0.0f32, f32::max);
+    let resets = rollout.dones.iter().filter(|done| **done == 1).count();
+    assert!(resets > 0, "the rollout should cross at least one reset");
+    assert!(worst < 1e-5, "recomputed means differ from the acted ones by {worst} ({resets} resets)");
+}
