@@ -196,7 +196,8 @@ mod tests {
     fn flat_update_equals_the_per_parameter_update_and_moves_the_callers_tensors() {
         tch::manual_seed(7);
         let shapes: [&[i64]; 3] = [&[4, 3], &[3], &[2, 5]];
-        let initial: Vec<Tensor> = shapes.iter().map(|shape| Tensor::randn(*shape, (Kind::Float, Device::Cpu))).collect();
+        let initial: Vec<Tensor> =
+            shapes.iter().map(|shape| Tensor::randn(*shape, (Kind::Float, Device::Cpu))).collect();
         let coefficients: Vec<Tensor> =
             shapes.iter().map(|shape| Tensor::randn(*shape, (Kind::Float, Device::Cpu)) * 3.0).collect();
         let handles: Vec<Tensor> = initial.iter().map(|tensor| tensor.copy().set_requires_grad(true)).collect();

@@ -79,7 +79,7 @@ enum Command {
 enum EvalCommand {
     /// The walking check: robots standing on flat ground, commanded forward for 20 s.
     Walk {
-        /// Checkpoint folder of a nominal (or MTP) policy, or `default` (the shipped policy).
+        /// Checkpoint folder of a nominal (or MTP) policy, or a shipped one: `default` (flat) or `nlp` (terrain).
         #[arg(long)]
         policy: PathBuf,
         /// Robots.
@@ -209,7 +209,7 @@ pub(crate) struct TrainArgs {
     /// Stage to train: nominal, residual (needs --nominal), mtp, or all (the whole pipeline in RUN_DIR/<stage>/).
     #[arg(long, default_value = "nominal")]
     stage: String,
-    /// Residual stage: the nominal checkpoint folder to freeze.
+    /// Residual stage: the nominal checkpoint folder to freeze, or `nlp` (the shipped terrain nominal).
     #[arg(long)]
     nominal: Option<PathBuf>,
     /// MTP fine-tuning: R_th added, on the paper's nearly flat terrain, no terrain curriculum.

@@ -241,7 +241,8 @@ fn recorded_actor_inputs_reproduce_the_means_the_actor_acted_with() {
     let histories = Tensor::from_slice(&rollout.histories).view([count, -1]);
     let means: Vec<f32> =
         Vec::try_from(tch::no_grad(|| networks.action_mean(&histories)).contiguous().view([-1])).unwrap();
-    let worst = rollout.means.iter().zip(&means).map(|(acted, recomputed)| (acted - recomputed).abs()).fold(0.0f32, f32::max);
+    let worst =
+        rollout.means.iter().zip(&means).map(|(acted, recomputed)| (acted - recomputed).abs()).fold(0.0f32, f32::max);
     let resets = rollout.dones.iter().filter(|done| **done == 1).count();
     assert!(resets > 0, "the rollout should cross at least one reset");
     assert!(worst < 1e-5, "recomputed means differ from the acted ones by {worst} ({resets} resets)");
