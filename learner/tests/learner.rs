@@ -206,25 +206,31 @@ fn the_pipeline_runs_every_stage_and_resumes_where_it_stopped() {
 }
 
 #[test]
-fn eval_walk_runs_on_the_shipped_default_policy() {
-    let dir = scratch("default-walk");
-    std::fs::create_dir_all(&dir).unwrap();
-    let json = dir.join("walk.json");
-    let output = std::process::Command::new(env!("CARGO_BIN_EXE_thermoloco"))
-        .args(["eval", "walk", "--policy", "default", "--robots", "2", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let error = report["mean_speed_error"].as_f64().unwrap();
-    let upright = report["upright_fraction"].as_f64().unwrap();
-    let terminations = report["terminations"].as_u64().unwrap();
-    assert!(error.is_finite() && error >= 0.0 && (0.0..=1.0).contains(&upright), "{report}");
-    let passes = error < 0.1 && terminations == 0 && upright >= 1.0;
-    assert_eq!(report["passed"].as_bool().unwrap(), passes, "{report}");
-    assert_eq!(report["check"]["robots"].as_u64().unwrap(), 2);
-    let _ = std::fs::remove_dir_all(&dir);
+fn both_shipped_policies_pass_the_walking_check_on_a_few_robots() {
+    // The flat default and the terrain NLP passed on 64 robots (PROVENANCE.md: errors 0.089 and
+    // 0.070 m/s); their speed error is mostly a steady bias, so two robots pass as well, and a
+    // regression in the envs, the observation layout or the actor's forward pass shows up here.
+    for policy in ["default", "nlp"] {
+        let dir = scratch(&format!("{policy}-walk"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let json = dir.join("walk.json");
+        let output = std::process::Command::new(env!("CARGO_BIN_EXE_thermoloco"))
+            .args(["eval", "walk", "--policy", policy, "--robots", "2", "--json"])
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(output.status.success(), "{policy}: {}", String::from_utf8_lossy(&output.stderr));
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let error = report["mean_speed_error"].as_f64().unwrap();
+        let upright = report["upright_fraction"].as_f64().unwrap();
+        let terminations = report["terminations"].as_u64().unwrap();
+        assert!(error.is_finite() && error >= 0.0 && (0.0..=1.0).contains(&upright), "{policy}: {report}");
+        let passes = error < 0.1 && terminations == 0 && upright >= 1.0;
+        assert_eq!(report["passed"].as_bool().unwrap(), passes, "{policy}: {report}");
+        assert!(passes, "{policy} no longer passes the walking check: {report}");
+        assert_eq!(report["check"]["robots"].as_u64().unwrap(), 2);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
 
 #[test]
