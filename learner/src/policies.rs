@@ -10,7 +10,7 @@ use crate::error::Result;
 /// The name that stands for the shipped default nominal policy wherever a checkpoint path is taken.
 pub const DEFAULT: &str = "default";
 
-/// The name that stands for the shipped terrain nominal policy (NLP), the residual stage's default base.
+/// The name that stands for the shipped terrain nominal policy (NLP), which `--nominal nlp` freezes for stage 2.
 pub const NLP: &str = "nlp";
 
 /// One policy embedded in the binary.
