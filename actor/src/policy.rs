@@ -152,6 +152,8 @@ pub struct ResidualPolicy {
 pub struct ResidualOutput {
     /// Nominal actions (the frozen policy's means), shape [N, 12].
     pub nominal: Vec<f32>,
+    /// The frozen encoder's latent z of the histories, shape [N, 16].
+    pub latent: Vec<f32>,
     /// Residual observations with the latent filled in, shape [N, 73].
     pub inputs: Vec<f32>,
     /// Residual action means, shape [N, 12].
@@ -189,6 +191,6 @@ impl ResidualPolicy {
         let mut inputs = observations.to_vec();
         self.fill_latent(&mut inputs, &nominal.latent, width);
         let mean = self.actor.forward(&inputs, batch);
-        ResidualOutput { nominal: nominal.mean, inputs, mean }
+        ResidualOutput { nominal: nominal.mean, latent: nominal.latent, inputs, mean }
     }
 }

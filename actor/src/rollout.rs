@@ -151,9 +151,8 @@ impl RolloutWorker {
         for step in 0..steps {
             let buffers = self.envs.buffers();
             let output = policy.forward(&buffers.histories, &buffers.residual, count);
-            let latent = policy.nominal.encode(&buffers.histories, count).1;
             rollout.histories.extend_from_slice(&output.inputs);
-            rollout.critic.extend(fill_critic(&buffers.critic, &latent));
+            rollout.critic.extend(fill_critic(&buffers.critic, &output.latent));
             let actions = self.sample(&output.mean, &policy.std, deterministic, &mut rollout.log_probs);
             let buffers = self.envs.step(&output.nominal, Some(&actions))?;
             rollout.rewards.extend_from_slice(&buffers.rewards);

@@ -4,16 +4,18 @@
 //! neither): flat ground, 3 kg payload, 1 m/s forward under the scripted trot, ambient 25 C, every motor
 //! at 30 C. Targets: the hottest motor is a knee (calf) motor and crosses 60 C at 5 min +- 1 min; at rest
 //! with zero torque motors cool toward ambient with time constants between 10 and 30 min.
+//! A trained policy can drive the same scenarios ([`Driver`]); it reads noise-free observations, as
+//! legged_gym's `play` evaluates.
 
 use serde::Serialize;
 
-use crate::config::{RandomizationConfig, SimConfig};
+use crate::config::{ObservationConfig, RandomizationConfig, SimConfig};
 use crate::error::Result;
 use crate::gait::TrotController;
 use crate::layout::NUM_JOINTS;
 use crate::terrain::TerrainConfig;
 use crate::thermal::{NodeVector, ThermalModel, ThermalParams, MOTOR_NAMES, NUM_MOTORS};
-use crate::{EnvConfig, VecEnv};
+use crate::{EnvConfig, Stage, VecEnv};
 
 /// Settings of the calibration scenario.
 #[derive(Debug, Clone, Serialize)]
@@ -62,11 +64,30 @@ fn yaw_of(rotation: crate::sim::Rotation) -> f32 {
     (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
 }
 
-/// Chooses every env's raw actions [N, 12] at each policy step: the scripted trot here, a trained
-/// policy in the learner crate (`thermoloco calibrate --policy`).
+/// One policy step's raw actions for every env.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriverActions {
+    /// Raw actions (stage 2: the nominal policy's), shape [N, 12].
+    pub nominal: Vec<f32>,
+    /// Stage 2's residual actions, shape [N, 12] (`None` for a driver without a residual policy).
+    pub residual: Option<Vec<f32>>,
+}
+
+impl From<Vec<f32>> for DriverActions {
+    fn from(nominal: Vec<f32>) -> Self {
+        Self { nominal, residual: None }
+    }
+}
+
+/// Chooses every env's raw actions at each policy step: the scripted trot here, a trained policy
+/// (nominal, MTP, or nominal plus residual) in the learner crate (`thermoloco calibrate --policy`).
 pub trait Driver {
+    /// The stage whose observations the envs compute for this driver (nominal unless overridden).
+    fn stage(&self) -> Stage {
+        Stage::Nominal
+    }
     /// Actions for policy step `step` given the envs' current state and observations.
-    fn actions(&mut self, envs: &VecEnv, step: usize) -> Vec<f32>;
+    fn actions(&mut self, envs: &VecEnv, step: usize) -> DriverActions;
 }
 
 /// The scripted heading/speed-controlled trot, one controller per env.
@@ -82,7 +103,7 @@ impl ScriptedTrot {
 }
 
 impl Driver for ScriptedTrot {
-    fn actions(&mut self, envs: &VecEnv, step: usize) -> Vec<f32> {
+    fn actions(&mut self, envs: &VecEnv, step: usize) -> DriverActions {
         let (dt, scale) = (envs.config().policy_dt(), envs.config().control.action_scale);
         let mut actions = Vec::with_capacity(envs.num_envs() * NUM_JOINTS);
         for (env, controller) in envs.envs().iter().zip(self.controllers.iter_mut()) {
@@ -93,8 +114,15 @@ impl Driver for ScriptedTrot {
             let lateral = -velocity.x * yaw.sin() + velocity.y * yaw.cos();
             actions.extend(controller.actions(step as f32 * dt, scale, yaw, base.angular_velocity.z, forward, lateral));
         }
-        actions
+        actions.into()
     }
+}
+
+/// Steps `envs` one policy step with `driver`'s actions for step `step`.
+fn drive(envs: &mut VecEnv, driver: &mut dyn Driver, step: usize) -> Result<()> {
+    let actions = driver.actions(envs, step);
+    envs.step(&actions.nominal, actions.residual.as_deref())?;
+    Ok(())
 }
 
 /// Commands held at `speed` m/s straight ahead (what a policy driver follows).
@@ -114,6 +142,8 @@ pub fn run(scenario: &CalibrationScenario) -> Result<CalibrationReport> {
 pub fn run_with(scenario: &CalibrationScenario, driver: &mut dyn Driver) -> Result<CalibrationReport> {
     let mut config = EnvConfig {
         num_envs: 1,
+        stage: driver.stage(),
+        observations: ObservationConfig { noise: false, ..ObservationConfig::default() },
         terrain: TerrainConfig::flat(),
         randomization: RandomizationConfig { added_mass_kg: [scenario.payload_kg; 2], ..RandomizationConfig::none() },
         sim: SimConfig { episode_length_s: scenario.max_duration_s + 10.0, ..SimConfig::default() },
@@ -130,8 +160,7 @@ pub fn run_with(scenario: &CalibrationScenario, driver: &mut dyn Driver) -> Resu
     let max_steps = (scenario.max_duration_s / dt) as usize;
     while steps < max_steps {
         let velocity = envs.envs()[0].world().base_state().linear_velocity;
-        let actions = driver.actions(&envs, steps);
-        envs.step(&actions, None)?;
+        drive(&mut envs, driver, steps)?;
         steps += 1;
         speed_sum += velocity.x.hypot(velocity.y);
         if let Some(event) = envs.envs()[0].thermal().first_overheat {
@@ -223,6 +252,8 @@ pub fn run_course_with(
     let terrain = TerrainConfig { kind, ..TerrainConfig::default() };
     let mut config = EnvConfig {
         num_envs: trials,
+        stage: driver.stage(),
+        observations: ObservationConfig { noise: false, ..ObservationConfig::default() },
         terrain,
         randomization: RandomizationConfig {
             added_mass_kg: [3.0, 3.0],
@@ -243,8 +274,7 @@ pub fn run_course_with(
     let mut finished = vec![None::<(bool, f32)>; trials];
     let steps = (30.0 / dt) as usize;
     for step in 0..steps {
-        let actions = driver.actions(&envs, step);
-        envs.step(&actions, None)?;
+        drive(&mut envs, driver, step)?;
         for report in envs.drain_reports() {
             finished[report.env_id].get_or_insert((false, step as f32 * dt));
         }

@@ -3,12 +3,15 @@
 //! Robots start standing in the default pose on flat ground (spawned at standing height), with no
 //! payload, force, push or other randomisation, commanded `speed` m/s forward for 20 s; the check
 //! passes when the mean forward-speed error after the first 2 s is below 0.1 m/s, the base stays
-//! upright (tilt below 25 degrees) and no robot terminates.
+//! upright (tilt below 25 degrees) and no robot terminates. The thermal calibration with a trained
+//! policy (`thermoloco calibrate --policy`). Both drive any stage's checkpoint: a nominal or MTP
+//! policy, or a residual policy on its frozen nominal (acting with their means).
 
 use std::path::Path;
 
 use serde::Serialize;
-use thermoloco_actor::{NominalPolicy, PolicyShape, RolloutWorker};
+use thermoloco_actor::{NominalPolicy, PolicyShape, ResidualPolicy, RolloutWorker};
+use thermoloco_envs::calibration::DriverActions;
 use thermoloco_envs::config::{RandomizationConfig, SimConfig};
 use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
 use thermoloco_envs::{EnvConfig, Stage, VecEnv};
@@ -31,11 +34,21 @@ pub struct WalkCheck {
     pub duration_s: f32,
     /// Base height at the start, m (default: standing on the ground, [`standing_spawn_height`]).
     pub spawn_height_m: Option<f32>,
+    /// Every motor's temperature at the start, C (30: cold; ambient is 25 C).
+    pub motor_c: f32,
 }
 
 impl Default for WalkCheck {
     fn default() -> Self {
-        Self { robots: 64, speed: 0.5, seed: 0, terrain: TerrainKind::Flat, duration_s: 20.0, spawn_height_m: None }
+        Self {
+            robots: 64,
+            speed: 0.5,
+            seed: 0,
+            terrain: TerrainKind::Flat,
+            duration_s: 20.0,
+            spawn_height_m: None,
+            motor_c: 30.0,
+        }
     }
 }
 
@@ -60,16 +73,14 @@ pub struct WalkReport {
     pub check: WalkCheck,
 }
 
-/// Loads the nominal policy of a checkpoint folder.
-pub fn load_policy(path: &Path) -> Result<(NominalPolicy, crate::TrainConfig)> {
-    policy_of(&crate::policies::load(path)?)
-}
-
 /// The nominal policy of a loaded checkpoint and the config it was trained with.
 fn policy_of(found: &checkpoint::Checkpoint) -> Result<(NominalPolicy, crate::TrainConfig)> {
     let config = found.meta.config.clone();
     if config.env.stage == Stage::Residual {
-        return Err(invalid("policy", "the walking check runs nominal policies; this is a residual checkpoint"));
+        return Err(invalid(
+            "policy",
+            "expected a nominal or MTP policy; this is a residual checkpoint (see `trained_of`)",
+        ));
     }
     let layout = config.env.layout();
     let shape = PolicyShape {
@@ -93,7 +104,7 @@ pub fn standing_spawn_height() -> f32 {
 }
 
 /// Runs the walking check with `policy` (trained under `trained`'s env settings).
-pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCheck) -> Result<WalkReport> {
+pub fn walk(policy: &TrainedPolicy, trained: &crate::TrainConfig, check: &WalkCheck) -> Result<WalkReport> {
     let mut env = EnvConfig {
         num_envs: check.robots,
         seed: check.seed,
@@ -111,7 +122,7 @@ pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCh
     env.commands.lin_vel_y = [0.0, 0.0];
     env.commands.ang_vel_yaw = [0.0, 0.0];
     env.commands.zero_below = 0.0;
-    env.thermal.initial_motor_c = [30.0, 30.0];
+    env.thermal.initial_motor_c = [check.motor_c, check.motor_c];
     env.thermal.ambient_c = [25.0, 25.0];
     let envs = VecEnv::new(env, std::thread::available_parallelism().map_or(1, |count| count.get()))?;
     let layout = envs.layout().clone();
@@ -121,7 +132,10 @@ pub fn walk(policy: &NominalPolicy, trained: &crate::TrainConfig, check: &WalkCh
     let steps = (check.duration_s / trained.env.policy_dt()).round() as usize;
     let settle = (2.0 / trained.env.policy_dt()).round() as usize;
     let mut worker = RolloutWorker::new(envs, check.seed);
-    let rollout = worker.collect(policy, steps, true)?;
+    let rollout = match policy {
+        TrainedPolicy::Nominal { policy, .. } => worker.collect(policy, steps, true)?,
+        TrainedPolicy::Residual(policy) => worker.collect_residual(policy, steps, true)?,
+    };
     let critic = layout.critic_size;
     let (mut error_sum, mut speed_sum, mut counted, mut upright) = (0.0f64, 0.0f64, 0usize, 0usize);
     let cos_limit = 25f32.to_radians().cos();
@@ -190,7 +204,7 @@ pub fn sweep(
 ) -> Result<Vec<SweepRow>> {
     let mut rows = Vec::new();
     for path in checkpoint::list(&checkpoint::folder(run_dir)).into_iter().step_by(stride.max(1)) {
-        let loaded = checkpoint::load(&path).and_then(|found| Ok((policy_of(&found)?, found.meta)));
+        let loaded = checkpoint::load(&path).and_then(|found| Ok((trained_of(&found)?, found.meta)));
         let ((policy, trained), meta) = match loaded {
             Ok(loaded) => loaded,
             Err(error) => {
@@ -219,21 +233,91 @@ pub fn sweep(
     Ok(rows)
 }
 
-/// Drives calibration scenarios with a trained nominal policy (acting with its mean).
+/// A trained policy as the thermal evaluations drive it: a nominal (or MTP) policy, or stage 2's
+/// residual policy on its frozen nominal. Both act with their means.
+pub enum TrainedPolicy {
+    /// A nominal or MTP policy and the stage whose observations it reads.
+    Nominal {
+        /// The policy.
+        policy: NominalPolicy,
+        /// `Stage::Nominal` or `Stage::Mtp` (whose frame carries the temperatures).
+        stage: Stage,
+    },
+    /// The residual policy with the frozen nominal it was trained on.
+    Residual(ResidualPolicy),
+}
+
+/// Loads any trained checkpoint (nominal, MTP or residual) or shipped policy for the evaluations;
+/// a residual checkpoint carries its frozen nominal (`frozen.` tensors).
+pub fn load_trained(path: &Path) -> Result<(TrainedPolicy, crate::TrainConfig)> {
+    trained_of(&crate::policies::load(path)?)
+}
+
+/// The acting policy of a loaded checkpoint of any stage and the config it was trained with.
+fn trained_of(found: &checkpoint::Checkpoint) -> Result<(TrainedPolicy, crate::TrainConfig)> {
+    let config = found.meta.config.clone();
+    if config.env.stage != Stage::Residual {
+        let (policy, config) = policy_of(found)?;
+        let stage = config.env.stage;
+        return Ok((TrainedPolicy::Nominal { policy, stage }, config));
+    }
+    let layout = config.env.layout();
+    let shape = PolicyShape {
+        frame_size: layout.frame_size,
+        history_size: layout.history_size,
+        encoder_hidden: config.networks.encoder_hidden.clone(),
+        actor_hidden: config.networks.actor_hidden.clone(),
+        estimator: true,
+    };
+    let with_prefix = |prefix: &str| -> thermoloco_actor::NamedTensors {
+        found
+            .tensors
+            .iter()
+            .filter_map(|(name, tensor)| name.strip_prefix(prefix).map(|short| (short.to_string(), tensor.clone())))
+            .collect()
+    };
+    let frozen = NominalPolicy::from_tensors(shape, &with_prefix("frozen."))?;
+    let (latent_offset, _) =
+        layout.actor_block("latent").ok_or_else(|| invalid("policy", "the residual layout has no latent block"))?;
+    let residual = ResidualPolicy::from_tensors(
+        frozen,
+        layout.actor_size,
+        latent_offset,
+        &config.residual.actor_hidden,
+        &with_prefix("net."),
+    )?;
+    Ok((TrainedPolicy::Residual(residual), config))
+}
+
+/// Drives calibration scenarios with a trained policy (acting with its mean).
 pub struct PolicyDriver<'a> {
     /// The policy.
-    pub policy: &'a NominalPolicy,
+    pub policy: &'a TrainedPolicy,
 }
 
 impl thermoloco_envs::calibration::Driver for PolicyDriver<'_> {
-    fn actions(&mut self, envs: &VecEnv, _step: usize) -> Vec<f32> {
-        self.policy.forward(&envs.buffers().histories, envs.num_envs()).mean
+    fn stage(&self) -> Stage {
+        match self.policy {
+            TrainedPolicy::Nominal { stage, .. } => *stage,
+            TrainedPolicy::Residual(_) => Stage::Residual,
+        }
+    }
+
+    fn actions(&mut self, envs: &VecEnv, _step: usize) -> DriverActions {
+        let buffers = envs.buffers();
+        match self.policy {
+            TrainedPolicy::Nominal { policy, .. } => policy.forward(&buffers.histories, envs.num_envs()).mean.into(),
+            TrainedPolicy::Residual(policy) => {
+                let output = policy.forward(&buffers.histories, &buffers.residual, envs.num_envs());
+                DriverActions { nominal: output.nominal, residual: Some(output.mean) }
+            }
+        }
     }
 }
 
 /// The thermal calibration with a trained policy: the flat 3 kg walk from 30 C and, on the stairs
 /// and slope courses, `trials` trials from 58 C (the paper's Table II heating check).
-pub fn calibrate(policy: &NominalPolicy, trials: usize) -> Result<serde_json::Value> {
+pub fn calibrate(policy: &TrainedPolicy, trials: usize) -> Result<serde_json::Value> {
     use thermoloco_envs::calibration::{self, CalibrationScenario};
     let mut driver = PolicyDriver { policy };
     let report = calibration::run_with(&CalibrationScenario::default(), &mut driver)?;

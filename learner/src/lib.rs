@@ -20,6 +20,7 @@ pub mod returns;
 pub mod runner;
 pub mod source;
 pub mod telemetry;
+pub mod thermal_stats;
 pub mod weights;
 
 pub use config::TrainConfig;

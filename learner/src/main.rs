@@ -41,9 +41,9 @@ enum Command {
         #[command(subcommand)]
         command: ConfigCommand,
     },
-    /// Thermal calibration driven by a trained nominal policy (the JSON of `thermal-calibrate`, with courses).
+    /// Thermal calibration driven by a trained policy (the JSON of `thermal-calibrate`, with courses).
     Calibrate {
-        /// Checkpoint folder of a nominal policy.
+        /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped policy's name.
         #[arg(long)]
         policy: PathBuf,
         /// Trials per course.
@@ -75,32 +75,39 @@ enum Command {
     },
 }
 
+/// Options of `eval walk`.
+#[derive(clap::Args, Debug)]
+struct WalkArgs {
+    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped one: `default` (flat) or `nlp` (terrain).
+    #[arg(long)]
+    policy: PathBuf,
+    /// Robots.
+    #[arg(long, default_value_t = 64)]
+    robots: usize,
+    /// Forward command, m/s.
+    #[arg(long, default_value_t = 0.5)]
+    speed: f32,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Terrain: flat, nearly_flat, stairs_course, slope_course.
+    #[arg(long, default_value = "flat")]
+    terrain: String,
+    /// Base height at the start, m (default: standing on the ground in the default pose, no drop).
+    #[arg(long)]
+    spawn_height: Option<f32>,
+    /// Every motor's temperature at the start, C (ambient 25 C; a residual policy reacts to it).
+    #[arg(long, default_value_t = 30.0)]
+    motor_c: f32,
+    /// Where to write the JSON report.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
 #[derive(Subcommand, Debug)]
 enum EvalCommand {
     /// The walking check: robots standing on flat ground, commanded forward for 20 s.
-    Walk {
-        /// Checkpoint folder of a nominal (or MTP) policy, or a shipped one: `default` (flat) or `nlp` (terrain).
-        #[arg(long)]
-        policy: PathBuf,
-        /// Robots.
-        #[arg(long, default_value_t = 64)]
-        robots: usize,
-        /// Forward command, m/s.
-        #[arg(long, default_value_t = 0.5)]
-        speed: f32,
-        /// Seed.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Terrain: flat, nearly_flat, stairs_course, slope_course.
-        #[arg(long, default_value = "flat")]
-        terrain: String,
-        /// Base height at the start, m (default: standing on the ground in the default pose, no drop).
-        #[arg(long)]
-        spawn_height: Option<f32>,
-        /// Where to write the JSON report.
-        #[arg(long)]
-        json: Option<PathBuf>,
-    },
+    Walk(WalkArgs),
     /// The walking check on a run's checkpoints, oldest first, up to the first that passes: when a
     /// run first walked (wall time, samples).
     Sweep {
@@ -153,6 +160,9 @@ enum BenchCommand {
         /// Env counts (batch = envs x steps per env).
         #[arg(long, value_delimiter = ',', default_value = "512,4096")]
         envs: Vec<usize>,
+        /// Steps per env of the batch (24: legged_gym's; the laptop preset trains with 100).
+        #[arg(long, default_value_t = 24)]
+        steps_per_env: usize,
         /// Torch threads.
         #[arg(long, default_value_t = 2)]
         threads: i32,
@@ -168,7 +178,7 @@ enum BenchCommand {
 const RSL_RL_SCRIPT: &str = include_str!("../bench/rsl_rl_ppo.py");
 
 /// Times rsl_rl's update for `envs` envs; returns its samples/s.
-fn rsl_rl_samples_per_s(python: &str, envs: usize, threads: i32) -> anyhow::Result<f64> {
+fn rsl_rl_samples_per_s(python: &str, envs: usize, steps_per_env: usize, threads: i32) -> anyhow::Result<f64> {
     let script = std::env::temp_dir().join(format!("thermoloco-rsl-rl-{}.py", std::process::id()));
     std::fs::write(&script, RSL_RL_SCRIPT)?;
     // The torch wheel `make setup` installed lives in the folder above .libtorch (found from the
@@ -185,7 +195,7 @@ fn rsl_rl_samples_per_s(python: &str, envs: usize, threads: i32) -> anyhow::Resu
     let site = site.context("cannot find the torch wheel: run `make setup` or set THERMOLOCO_TORCH_SITE")?;
     let output = std::process::Command::new(python)
         .arg(&script)
-        .args(["--envs", &envs.to_string(), "--threads", &threads.to_string()])
+        .args(["--envs", &envs.to_string(), "--steps", &steps_per_env.to_string(), "--threads", &threads.to_string()])
         .env("PYTHONPATH", site)
         .output()
         .context("cannot start python for the rsl_rl side")?;
@@ -285,6 +295,18 @@ pub(crate) fn print_progress(metrics: &mut std::fs::File, runner: &Runner, log: 
         runner.config.env.stage.name(), log.iteration, log.samples, log.wall_time_s, log.samples_per_s, log.collect_s, log.learn_s,
         log.mean_reward, log.episodes, frac, log.mean_terrain_level, log.lin_vel_x, log.action_std, log.update.learning_rate
     );
+    if let Some(thermal) = &log.thermal {
+        let rms = |value: Option<f32>| value.map_or("-".to_string(), |value| format!("{value:.3}"));
+        let [cold, warm, hot] = thermal.residual_rms_by_hottest;
+        println!(
+            "    hottest motor {:.1} C mean | over 60 C {:.1} % of samples | residual rms <50 C {} | 50-60 C {} | >60 C {}",
+            thermal.mean_hottest_c,
+            100.0 * thermal.over_limit_fraction,
+            rms(cold),
+            rms(warm),
+            rms(hot)
+        );
+    }
     if let Ok(line) = serde_json::to_string(log) {
         let _ = writeln!(metrics, "{line}");
     }
@@ -318,9 +340,19 @@ fn config_check(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn bench_ppo(json: &std::path::Path, envs: &[usize], threads: i32, rsl_rl_python: Option<&str>) -> anyhow::Result<()> {
+fn bench_ppo(
+    json: &std::path::Path,
+    envs: &[usize],
+    steps_per_env: usize,
+    threads: i32,
+    rsl_rl_python: Option<&str>,
+) -> anyhow::Result<()> {
+    if steps_per_env == 0 || envs.contains(&0) {
+        bail!("--envs and --steps-per-env must be at least 1");
+    }
     tch::set_num_threads(threads);
-    let config = TrainConfig::laptop();
+    let mut config = TrainConfig::laptop();
+    config.ppo.steps_per_env = steps_per_env;
     let (rows, peak) = thermoloco_learner::bench::run(&config, envs);
     let mut report_rows = Vec::new();
     for (row, envs) in rows.iter().zip(envs) {
@@ -334,7 +366,7 @@ fn bench_ppo(json: &std::path::Path, envs: &[usize], threads: i32, rsl_rl_python
         );
         let mut value = serde_json::to_value(row)?;
         if let Some(python) = rsl_rl_python {
-            let reference = rsl_rl_samples_per_s(python, *envs, threads)?;
+            let reference = rsl_rl_samples_per_s(python, *envs, steps_per_env, threads)?;
             println!("           rsl_rl: {reference:>8.0} samples/s -> ratio {:.3}", row.samples_per_s / reference);
             value["rsl_rl_samples_per_s"] = serde_json::json!(reference);
             value["ratio_vs_rsl_rl"] = serde_json::json!(row.samples_per_s / reference);
@@ -348,36 +380,38 @@ fn bench_ppo(json: &std::path::Path, envs: &[usize], threads: i32, rsl_rl_python
     Ok(())
 }
 
-fn eval_walk(
-    policy: &std::path::Path,
-    robots: usize,
-    speed: f32,
-    seed: u64,
-    terrain: &str,
-    spawn_height_m: Option<f32>,
-    json: Option<&std::path::Path>,
-) -> anyhow::Result<()> {
+fn eval_walk(args: &WalkArgs) -> anyhow::Result<()> {
     use thermoloco_envs::terrain::TerrainKind;
-    if spawn_height_m.is_some_and(|height| !(height.is_finite() && (0.1..=2.0).contains(&height))) {
+    if args.spawn_height.is_some_and(|height| !(height.is_finite() && (0.1..=2.0).contains(&height))) {
         bail!("--spawn-height must be between 0.1 and 2 m");
     }
-    let terrain = match terrain {
+    if !(args.motor_c.is_finite() && (-20.0..=120.0).contains(&args.motor_c)) {
+        bail!("--motor-c must be between -20 and 120 C");
+    }
+    let terrain = match args.terrain.as_str() {
         "flat" => TerrainKind::Flat,
         "nearly_flat" => TerrainKind::NearlyFlat,
         "stairs_course" => TerrainKind::StairsCourse,
         "slope_course" => TerrainKind::SlopeCourse,
         other => bail!("unknown --terrain `{other}` (flat, nearly_flat, stairs_course, slope_course)"),
     };
-    if robots == 0 {
+    if args.robots == 0 {
         bail!("--robots must be at least 1");
     }
-    let (loaded, trained) = thermoloco_learner::eval::load_policy(policy)?;
-    let check =
-        thermoloco_learner::eval::WalkCheck { robots, speed, seed, terrain, spawn_height_m, ..Default::default() };
+    let (loaded, trained) = thermoloco_learner::eval::load_trained(&args.policy)?;
+    let check = thermoloco_learner::eval::WalkCheck {
+        robots: args.robots,
+        speed: args.speed,
+        seed: args.seed,
+        terrain,
+        spawn_height_m: args.spawn_height,
+        motor_c: args.motor_c,
+        ..Default::default()
+    };
     let report = thermoloco_learner::eval::walk(&loaded, &trained, &check)?;
     let text = serde_json::to_string_pretty(&report)?;
     println!("{text}");
-    if let Some(path) = json {
+    if let Some(path) = &args.json {
         std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
@@ -436,7 +470,7 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(&preset, &config),
         Command::Calibrate { policy, trials, json } => {
-            let (loaded, _) = thermoloco_learner::eval::load_policy(&policy)?;
+            let (loaded, _) = thermoloco_learner::eval::load_trained(&policy)?;
             let report = thermoloco_learner::eval::calibrate(&loaded, trials.max(1))?;
             let text = serde_json::to_string_pretty(&report)?;
             println!("{text}");
@@ -445,9 +479,7 @@ fn main() -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Eval { command: EvalCommand::Walk { policy, robots, speed, seed, terrain, spawn_height, json } } => {
-            eval_walk(&policy, robots, speed, seed, &terrain, spawn_height, json.as_deref())
-        }
+        Command::Eval { command: EvalCommand::Walk(args) } => eval_walk(&args),
         Command::Eval { command: EvalCommand::Sweep { run_dir, robots, speed, seed, all, stride, json } } => {
             eval_sweep(&run_dir, robots, speed, seed, all, stride, json.as_deref())
         }
@@ -469,8 +501,8 @@ fn main() -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Bench { command: BenchCommand::Ppo { json, envs, threads, compare_rsl_rl, python } } => {
-            bench_ppo(&json, &envs, threads, compare_rsl_rl.then_some(python.as_str()))
-        }
+        Command::Bench {
+            command: BenchCommand::Ppo { json, envs, steps_per_env, threads, compare_rsl_rl, python },
+        } => bench_ppo(&json, &envs, steps_per_env, threads, compare_rsl_rl.then_some(python.as_str())),
     }
 }

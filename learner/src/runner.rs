@@ -10,6 +10,7 @@ use serde::Serialize;
 use tch::{Device, Tensor};
 use thermoloco_actor::{NamedTensors, NominalPolicy, PolicyShape, Rollout, RolloutWorker};
 use thermoloco_envs::terrain::Terrain;
+use thermoloco_envs::thermal::ThermalParams;
 use thermoloco_envs::{EnvConfig, EpisodeReport, ObservationLayout, Stage, VecEnv};
 
 use crate::checkpoint::{self, Checkpoint, CheckpointMeta};
@@ -21,6 +22,7 @@ use crate::ppo::{Batch, EstimatorColumns, Ppo, UpdateStats};
 use crate::remote::Hub;
 use crate::returns;
 use crate::source::{GatherStats, RolloutSource};
+use crate::thermal_stats::{thermal_stats, ThermalStats};
 use crate::weights;
 
 /// What one iteration reports.
@@ -58,6 +60,8 @@ pub struct IterationLog {
     pub update: UpdateStats,
     /// How the rollouts were gathered from remote actors (zeros in process).
     pub gather: GatherStats,
+    /// Temperatures and the residual's intervention (stages whose critic observes temperatures).
+    pub thermal: Option<ThermalStats>,
 }
 
 /// The trainable networks of a stage.
@@ -113,6 +117,10 @@ pub struct Runner {
     pub wall_time_s: f64,
     columns: EstimatorColumns,
     context: CurriculumContext,
+    /// The stage's observation layout.
+    layout: ObservationLayout,
+    /// Overheat limit of the thermal model, C (60).
+    limit_c: f32,
 }
 
 fn device_of(name: &str) -> Result<Device> {
@@ -272,7 +280,21 @@ impl Runner {
             wall_time_s = checkpoint.meta.wall_time_s;
             source.apply_curriculum(&curriculum, true)?;
         }
-        Ok(Self { config, networks, ppo, source, curriculum, iteration, samples, wall_time_s, columns, context })
+        let limit_c = config.env.thermal.params.clone().unwrap_or_else(ThermalParams::a1).max_temperature_c as f32;
+        Ok(Self {
+            config,
+            networks,
+            ppo,
+            source,
+            curriculum,
+            iteration,
+            samples,
+            wall_time_s,
+            columns,
+            context,
+            layout,
+            limit_c,
+        })
     }
 
     /// Rebuilds and resets every local env as a resume does (so a straight run can match a resumed
@@ -406,6 +428,7 @@ impl Runner {
             action_std: rollout.std.iter().sum::<f32>() / rollout.std.len().max(1) as f32,
             update,
             gather,
+            thermal: thermal_stats(rollout, &self.layout, &self.config.env.observations, self.limit_c),
         }
     }
 

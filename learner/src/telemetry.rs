@@ -74,6 +74,15 @@ pub fn record_iteration(stage: &'static str, log: &IterationLog, hub: Option<&Hu
     gauge!("thermoloco_learning_rate", &labels).set(log.update.learning_rate);
     gauge!("thermoloco_action_std", &labels).set(f64::from(log.action_std));
     gauge!("thermoloco_mean_reward", &labels).set(f64::from(log.mean_reward));
+    if let Some(thermal) = &log.thermal {
+        gauge!("thermoloco_mean_hottest_motor_c", &labels).set(f64::from(thermal.mean_hottest_c));
+        gauge!("thermoloco_over_limit_fraction", &labels).set(f64::from(thermal.over_limit_fraction));
+        for (bin, value) in ["below_50c", "50c_to_60c", "above_60c"].into_iter().zip(thermal.residual_rms_by_hottest) {
+            if let Some(value) = value {
+                gauge!("thermoloco_residual_rms", "stage" => stage, "hottest" => bin).set(f64::from(value));
+            }
+        }
+    }
     let Some(hub) = hub else {
         return;
     };

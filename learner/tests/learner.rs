@@ -165,12 +165,74 @@ fn residual_stage_starts_from_the_nominal_behaviour_and_matches_tch() {
 }
 
 #[test]
+fn calibration_drives_a_residual_checkpoint_on_its_frozen_nominal() {
+    use thermoloco_envs::calibration::{self, CalibrationScenario};
+    use thermoloco_learner::eval::{load_trained, PolicyDriver, TrainedPolicy};
+    use thermoloco_learner::runner::StageNetworks;
+    // Noise-free observations (the walking check reads the trained config's), so that the runs below
+    // can be compared exactly: stage 2's extra observation noise would shift the envs' noise streams.
+    let quiet = |run_dir: PathBuf| {
+        let mut config = smoke(run_dir);
+        config.env.observations.noise = false;
+        config
+    };
+    let nominal_dir = scratch("nominal-for-calibration");
+    let mut nominal = Runner::new(quiet(nominal_dir.clone()), None).unwrap();
+    nominal.learn(1, |_| {}).unwrap();
+    let nominal_path = checkpoint::folder(&nominal_dir).join("iter_0000001");
+    let residual_checkpoint = |name: &str, perturb: bool| {
+        let mut config = quiet(scratch(name));
+        config.env.stage = thermoloco_envs::Stage::Residual;
+        config.residual.nominal_checkpoint = Some(nominal_path.clone());
+        let runner = Runner::new(config, None).unwrap();
+        if perturb {
+            let StageNetworks::Residual { networks, .. } = &runner.networks else { panic!("not a residual run") };
+            tch::manual_seed(5);
+            tch::no_grad(|| {
+                for (_, mut tensor) in networks.vs.variables() {
+                    let _ = tensor.g_add_(&(Tensor::randn(tensor.size(), (Kind::Float, Device::Cpu)) * 0.05));
+                }
+            });
+        }
+        runner.save_checkpoint().unwrap()
+    };
+    let scenario = CalibrationScenario { max_duration_s: 3.0, ..Default::default() };
+    let heat = |path: &std::path::Path| {
+        let (policy, _) = load_trained(path).unwrap();
+        let report = calibration::run_with(&scenario, &mut PolicyDriver { policy: &policy }).unwrap();
+        (matches!(policy, TrainedPolicy::Residual(_)), report.final_temperatures_c)
+    };
+    let (nominal_is_residual, nominal_heat) = heat(&nominal_path);
+    let fresh_path = residual_checkpoint("residual-fresh", false);
+    let (fresh_is_residual, fresh_heat) = heat(&fresh_path);
+    assert!(!nominal_is_residual && fresh_is_residual);
+    // A fresh residual (output layer at zero) adds nothing: the walk heats exactly as the nominal's.
+    assert_eq!(fresh_heat, nominal_heat);
+    // The walking check drives it the same way: a fresh residual walks exactly as its nominal.
+    let check = thermoloco_learner::eval::WalkCheck { robots: 2, duration_s: 3.0, ..Default::default() };
+    let walk = |path: &std::path::Path| {
+        let (policy, trained) = load_trained(path).unwrap();
+        let report = thermoloco_learner::eval::walk(&policy, &trained, &check).unwrap();
+        (report.mean_speed_error, report.mean_speed, report.upright_fraction)
+    };
+    assert_eq!(walk(&fresh_path), walk(&nominal_path));
+    // A non-zero residual's corrections reach the joints and change the heating.
+    let perturbed_path = residual_checkpoint("residual-perturbed", true);
+    let (_, perturbed_heat) = heat(&perturbed_path);
+    assert_ne!(perturbed_heat, nominal_heat);
+    assert!(perturbed_heat.iter().all(|value| value.is_finite() && *value > 29.0));
+    for path in [nominal_dir, fresh_path, perturbed_path] {
+        let _ = std::fs::remove_dir_all(path);
+    }
+}
+
+#[test]
 fn the_walking_check_fails_an_untrained_policy() {
     let run_dir = scratch("walk");
     let mut runner = Runner::new(smoke(run_dir.clone()), None).unwrap();
     runner.learn(1, |_| {}).unwrap();
     let (policy, trained) =
-        thermoloco_learner::eval::load_policy(&checkpoint::folder(&run_dir).join("iter_0000001")).unwrap();
+        thermoloco_learner::eval::load_trained(&checkpoint::folder(&run_dir).join("iter_0000001")).unwrap();
     let check = thermoloco_learner::eval::WalkCheck { robots: 4, duration_s: 4.0, ..Default::default() };
     let report = thermoloco_learner::eval::walk(&policy, &trained, &check).unwrap();
     assert!(report.mean_speed_error.is_finite() && (0.0..=1.0).contains(&report.upright_fraction));
