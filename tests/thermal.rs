@@ -3,7 +3,7 @@
 
 use thermoloco_envs::calibration::{self, CalibrationScenario};
 use thermoloco_envs::config::RandomizationConfig;
-use thermoloco_envs::terrain::TerrainConfig;
+use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
 use thermoloco_envs::thermal::ThermalConfig;
 use thermoloco_envs::{EnvConfig, Stage, VecEnv};
 
@@ -88,4 +88,28 @@ fn temperatures_rise_faster_under_load() {
     let (standing, crouching) = (run(false), run(true));
     assert!(standing > 0.0, "driver heat must warm a standing motor ({standing} C)");
     assert!(crouching > 1.5 * standing, "crouching knee +{crouching} C vs standing +{standing} C after 10 s");
+}
+
+/// Drives every joint far past its default angle: the robot collapses within a second or two.
+struct Collapse;
+
+impl calibration::Driver for Collapse {
+    fn actions(&mut self, envs: &thermoloco_envs::VecEnv, _step: usize) -> calibration::DriverActions {
+        vec![4.0f32; envs.num_envs() * 12].into()
+    }
+}
+
+#[test]
+fn a_fall_ends_the_trial_and_the_reset_temperatures_do_not_count() {
+    // After a fall the env resets with fresh motor temperatures, U[35, 70] C: read after the fall,
+    // a course trial from 58 C would report their maximum (about 67 C) as its peak and an overheat.
+    let course = calibration::run_course_with(TerrainKind::StairsCourse, 4, None, &mut Collapse).unwrap();
+    assert_eq!((course.crossed, course.terminated), (0, 4), "{course:?}");
+    assert_eq!(course.overheated, 0, "{course:?}");
+    assert!((58.0..60.0).contains(&course.mean_peak_c), "{course:?}");
+    // The flat walk stops at the fall too, without an overheat and with the pre-fall temperatures.
+    let walk = calibration::run_with(&CalibrationScenario::default(), &mut Collapse).unwrap();
+    assert!(walk.terminated_s.is_some_and(|time| time < 10.0), "{walk:?}");
+    assert_eq!(walk.seconds_to_60c, None);
+    assert!(walk.final_temperatures_c.iter().all(|value| (29.0..40.0).contains(value)), "{walk:?}");
 }

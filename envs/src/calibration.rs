@@ -45,6 +45,8 @@ impl Default for CalibrationScenario {
 pub struct CalibrationReport {
     /// Seconds until the first motor exceeds 60 C (`None` if none did within the duration).
     pub seconds_to_60c: Option<f32>,
+    /// When the walk ended in a fall, s (`None`: it did not).
+    pub terminated_s: Option<f32>,
     /// The first motor over 60 C (or the hottest at the end), e.g. `FL_calf`.
     pub hottest_motor: String,
     /// Motor temperatures at the end of the walk, C, shape [12].
@@ -156,22 +158,30 @@ pub fn run_with(scenario: &CalibrationScenario, driver: &mut dyn Driver) -> Resu
     let model = ThermalModel::new(scenario.params.clone().unwrap_or_else(ThermalParams::a1));
     envs.set_temperatures(0, scenario.ambient_c, &[scenario.initial_c; NUM_MOTORS]);
     let (mut speed_sum, mut steps) = (0.0f32, 0usize);
-    let mut crossing = None;
+    let (mut crossing, mut terminated_s) = (None, None);
+    let mut final_temperatures = envs.envs()[0].thermal().motor_temperatures();
     let max_steps = (scenario.max_duration_s / dt) as usize;
     while steps < max_steps {
         let velocity = envs.envs()[0].world().base_state().linear_velocity;
         drive(&mut envs, driver, steps)?;
         steps += 1;
         speed_sum += velocity.x.hypot(velocity.y);
+        // The episode outlasts the walk, so a report is a fall: the env has reset with fresh
+        // temperatures, and the walk ends there.
+        if !envs.drain_reports().is_empty() {
+            terminated_s = Some(steps as f32 * dt);
+            break;
+        }
+        final_temperatures = envs.envs()[0].thermal().motor_temperatures();
         if let Some(event) = envs.envs()[0].thermal().first_overheat {
             crossing = Some(event);
             break;
         }
     }
-    let final_temperatures = envs.envs()[0].thermal().motor_temperatures();
     let hottest = crossing.map(|event| event.motor).unwrap_or_else(|| argmax(&final_temperatures));
     Ok(CalibrationReport {
         seconds_to_60c: crossing.map(|event| event.time_s),
+        terminated_s,
         hottest_motor: MOTOR_NAMES[hottest].to_string(),
         final_temperatures_c: final_temperatures.to_vec(),
         mean_speed_m_s: speed_sum / steps.max(1) as f32,
@@ -225,9 +235,11 @@ pub struct CourseReport {
     pub trials: usize,
     /// Trials that crossed the 6 m course.
     pub crossed: usize,
-    /// Trials in which a motor exceeded 60 C.
+    /// Trials whose episode ended (a fall; episodes outlast the 30 s limit) before crossing.
+    pub terminated: usize,
+    /// Trials in which a motor exceeded 60 C before the trial ended.
     pub overheated: usize,
-    /// Mean over trials of the peak motor temperature, C.
+    /// Mean over trials of the peak motor temperature until the trial ended, C.
     pub mean_peak_c: f32,
     /// Mean heating rate of the hottest motor, C/s.
     pub mean_heating_rate_c_per_s: f32,
@@ -271,7 +283,11 @@ pub fn run_course_with(
         envs.set_temperatures(index, 25.0, &[58.0; NUM_MOTORS]);
     }
     let start_x: Vec<f32> = envs.envs().iter().map(|env| env.world().base_state().position.x).collect();
+    // Each trial's outcome: (crossed, seconds), and its thermal record up to then. A trial whose
+    // episode ends is over: its env resets with fresh temperatures, which must not count.
     let mut finished = vec![None::<(bool, f32)>; trials];
+    let mut peaks = vec![58.0f32; trials];
+    let mut overheated = vec![false; trials];
     let steps = (30.0 / dt) as usize;
     for step in 0..steps {
         drive(&mut envs, driver, step)?;
@@ -279,8 +295,13 @@ pub fn run_course_with(
             finished[report.env_id].get_or_insert((false, step as f32 * dt));
         }
         for (index, env) in envs.envs().iter().enumerate() {
+            if finished[index].is_some() {
+                continue;
+            }
+            peaks[index] = peaks[index].max(env.thermal().peak_c);
+            overheated[index] |= env.thermal().first_overheat.is_some();
             // Crossed: 6 m of course past the 3 m run-up, measured from the spawn point at x = 1.5.
-            if finished[index].is_none() && env.world().base_state().position.x - start_x[index] > 1.5 + 6.0 {
+            if env.world().base_state().position.x - start_x[index] > 1.5 + 6.0 {
                 finished[index] = Some((true, step as f32 * dt));
             }
         }
@@ -288,15 +309,14 @@ pub fn run_course_with(
             break;
         }
     }
-    let peaks: Vec<f32> = envs.envs().iter().map(|env| env.thermal().peak_c).collect();
-    let overheated = envs.envs().iter().filter(|env| env.thermal().first_overheat.is_some()).count();
     let durations: Vec<f32> = finished.iter().map(|value| value.map_or(30.0, |(_, time)| time.max(dt))).collect();
     let rate = peaks.iter().zip(&durations).map(|(peak, time)| (peak - 58.0) / time).sum::<f32>() / trials as f32;
     Ok(CourseReport {
         terrain: format!("{kind:?}"),
         trials,
         crossed: finished.iter().filter(|value| matches!(value, Some((true, _)))).count(),
-        overheated,
+        terminated: finished.iter().filter(|value| matches!(value, Some((false, _)))).count(),
+        overheated: overheated.iter().filter(|value| **value).count(),
         mean_peak_c: peaks.iter().sum::<f32>() / trials as f32,
         mean_heating_rate_c_per_s: rate,
     })

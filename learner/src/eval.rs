@@ -10,7 +10,7 @@
 use std::path::Path;
 
 use serde::Serialize;
-use thermoloco_actor::{NominalPolicy, PolicyShape, ResidualPolicy, RolloutWorker};
+use thermoloco_actor::{NominalPolicy, ResidualPolicy, RolloutWorker};
 use thermoloco_envs::calibration::DriverActions;
 use thermoloco_envs::config::{RandomizationConfig, SimConfig};
 use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
@@ -73,23 +73,12 @@ pub struct WalkReport {
     pub check: WalkCheck,
 }
 
-/// The nominal policy of a loaded checkpoint and the config it was trained with.
+/// The nominal (or MTP) policy of a loaded checkpoint and the config it was trained with.
 fn policy_of(found: &checkpoint::Checkpoint) -> Result<(NominalPolicy, crate::TrainConfig)> {
     let config = found.meta.config.clone();
-    if config.env.stage == Stage::Residual {
-        return Err(invalid(
-            "policy",
-            "expected a nominal or MTP policy; this is a residual checkpoint (see `trained_of`)",
-        ));
-    }
+    debug_assert_ne!(config.env.stage, Stage::Residual, "residual checkpoints load through `trained_of`");
     let layout = config.env.layout();
-    let shape = PolicyShape {
-        frame_size: layout.frame_size,
-        history_size: layout.history_size,
-        encoder_hidden: config.networks.encoder_hidden.clone(),
-        actor_hidden: config.networks.actor_hidden.clone(),
-        estimator: layout.actor_block("v_hat").is_some(),
-    };
+    let shape = crate::runner::policy_shape(&config, &layout, layout.actor_block("v_hat").is_some());
     let tensors = found
         .tensors
         .iter()
@@ -233,7 +222,7 @@ pub fn sweep(
     Ok(rows)
 }
 
-/// A trained policy as the thermal evaluations drive it: a nominal (or MTP) policy, or stage 2's
+/// A trained policy as the evaluations drive it: a nominal (or MTP) policy, or stage 2's
 /// residual policy on its frozen nominal. Both act with their means.
 pub enum TrainedPolicy {
     /// A nominal or MTP policy and the stage whose observations it reads.
@@ -262,13 +251,8 @@ fn trained_of(found: &checkpoint::Checkpoint) -> Result<(TrainedPolicy, crate::T
         return Ok((TrainedPolicy::Nominal { policy, stage }, config));
     }
     let layout = config.env.layout();
-    let shape = PolicyShape {
-        frame_size: layout.frame_size,
-        history_size: layout.history_size,
-        encoder_hidden: config.networks.encoder_hidden.clone(),
-        actor_hidden: config.networks.actor_hidden.clone(),
-        estimator: true,
-    };
+    // The frozen nominal of stage 2 always has the HIM encoder (eq. 5 needs its latent).
+    let shape = crate::runner::policy_shape(&config, &layout, true);
     let with_prefix = |prefix: &str| -> thermoloco_actor::NamedTensors {
         found
             .tensors

@@ -456,7 +456,18 @@ fn eval_sweep(
     Ok(())
 }
 
+/// Lets libtorch's CPU allocator back buffers of 2 MB and more with transparent huge pages
+/// (`madvise`), unless the environment already says otherwise. Large PPO batches otherwise spend a
+/// third of their time in page faults: every minibatch's big tensors are fresh `mmap`s (BENCHMARKS.md,
+/// "Session 7"). c10 reads the variable once, at its first allocation, so this runs first.
+fn enable_huge_page_allocations() {
+    if std::env::var_os("THP_MEM_ALLOC_ENABLE").is_none() {
+        std::env::set_var("THP_MEM_ALLOC_ENABLE", "1");
+    }
+}
+
 fn main() -> anyhow::Result<()> {
+    enable_huge_page_allocations();
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
         .with_writer(std::io::stderr)

@@ -135,18 +135,24 @@ fn device_of(name: &str) -> Result<Device> {
 /// Network sizes of the nominal architecture for a stage's observation layout.
 pub fn network_sizes(config: &TrainConfig, layout: &thermoloco_envs::ObservationLayout) -> NetworkSizes {
     NetworkSizes {
-        policy: PolicyShape {
-            frame_size: layout.frame_size,
-            history_size: layout.history_size,
-            encoder_hidden: config.networks.encoder_hidden.clone(),
-            actor_hidden: config.networks.actor_hidden.clone(),
-            estimator: layout.actor_block("v_hat").is_some(),
-        },
+        policy: policy_shape(config, layout, layout.actor_block("v_hat").is_some()),
         critic_input: layout.critic_size,
         critic_hidden: config.networks.critic_hidden.clone(),
         // The next frame without its 3 commands, plus the 3 base-velocity values.
         target_input: layout.frame_size,
         prototypes: config.him.prototypes,
+    }
+}
+
+/// The acting policy's shape for a stage's layout (`estimator`: whether the actor reads the HIM
+/// encoder's estimate and latent).
+pub fn policy_shape(config: &TrainConfig, layout: &ObservationLayout, estimator: bool) -> PolicyShape {
+    PolicyShape {
+        frame_size: layout.frame_size,
+        history_size: layout.history_size,
+        encoder_hidden: config.networks.encoder_hidden.clone(),
+        actor_hidden: config.networks.actor_hidden.clone(),
+        estimator,
     }
 }
 
@@ -185,14 +191,7 @@ fn build_networks(
         }
     };
     // The frozen nominal of stage 2 always has the HIM encoder (eq. 5 needs its latent).
-    let shape = PolicyShape {
-        frame_size: layout.frame_size,
-        history_size: layout.history_size,
-        encoder_hidden: config.networks.encoder_hidden.clone(),
-        actor_hidden: config.networks.actor_hidden.clone(),
-        estimator: true,
-    };
-    let frozen = NominalPolicy::from_tensors(shape, &frozen_tensors)?;
+    let frozen = NominalPolicy::from_tensors(policy_shape(config, layout, true), &frozen_tensors)?;
     let sizes = ResidualSizes {
         input: layout.actor_size,
         actor_hidden: config.residual.actor_hidden.clone(),

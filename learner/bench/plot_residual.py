@@ -1,0 +1,71 @@
+"""Residual-stage curves of a thermoloco run: mean reward per step, track_lin_frac, the hottest
+motor's mean temperature and the residual's RMS action by the hottest motor's temperature (the
+paper's Fig. 9 bins), against iterations; the last three as means of the last 10 iterations.
+
+    python plot_residual.py --out residual.png --run NAME=PATH/metrics.jsonl [--run ...]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from plot_curves import trailing_mean  # noqa: E402  (the script's folder is on sys.path)
+
+BINS = ["below 50 C", "50-60 C", "above 60 C"]
+
+
+def load(path: str) -> dict[str, list]:
+    columns: dict[str, list] = {"iteration": [], "reward": [], "track": [], "hottest": [], "lr": []}
+    columns.update({name: [] for name in BINS})
+    for line in open(path):
+        row = json.loads(line)
+        thermal = row.get("thermal")
+        if thermal is None:
+            continue
+        columns["iteration"].append(row["iteration"])
+        columns["reward"].append(row["mean_reward"])
+        columns["track"].append(row["track_lin_frac"])
+        columns["hottest"].append(thermal["mean_hottest_c"])
+        columns["lr"].append(row["update"]["learning_rate"])
+        for name, value in zip(BINS, thermal["residual_rms_by_hottest"]):
+            columns[name].append(float("nan") if value is None else value)
+    columns["track"] = trailing_mean(columns["track"])
+    return columns
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--run", action="append", required=True, metavar="NAME=PATH")
+    parser.add_argument("--title", default="residual stage")
+    args = parser.parse_args()
+    figure, axes = plt.subplots(2, 2, figsize=(12, 7), squeeze=False)
+    for spec in args.run:
+        name, path = spec.split("=", 1)
+        columns = load(path)
+        x = columns["iteration"]
+        axes[0][0].plot(x, columns["reward"], label=name)
+        axes[0][1].plot(x, columns["track"], label=name)
+        axes[1][0].plot(x, columns["hottest"], label=name)
+        for bin_name in BINS:
+            axes[1][1].plot(x, columns[bin_name], label=f"{name}: hottest {bin_name}")
+    labels = ["mean reward per step", "track_lin_frac (last 10 iterations)", "hottest motor, mean C",
+              "residual RMS action"]
+    for axis, label in zip([axes[0][0], axes[0][1], axes[1][0], axes[1][1]], labels):
+        axis.set_ylabel(label)
+        axis.grid(alpha=0.3)
+    for axis in axes[-1]:
+        axis.set_xlabel("iteration")
+    axes[0][0].legend()
+    axes[1][1].legend(fontsize=8)
+    figure.suptitle(args.title)
+    figure.tight_layout()
+    figure.savefig(args.out, dpi=110)
+
+
+if __name__ == "__main__":
+    main()
