@@ -289,6 +289,12 @@ pub(crate) fn load_config(preset: &str, path: &Option<PathBuf>) -> anyhow::Resul
 }
 
 pub(crate) fn print_progress(metrics: &mut std::fs::File, runner: &Runner, log: &IterationLog) {
+    // The metrics line first: the iteration's checkpoint is already written, and printing can block
+    // on a stalled stdout pipe (a container being stopped), so a kill there would lose the line and
+    // the resumed run would skip the iteration in metrics.jsonl.
+    if let Ok(line) = serde_json::to_string(log) {
+        let _ = writeln!(metrics, "{line}");
+    }
     let frac = log.track_lin_frac.map_or("-".to_string(), |value| format!("{value:.3}"));
     println!(
         "{} it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | std {:.2} | lr {:.2e}",
@@ -306,9 +312,6 @@ pub(crate) fn print_progress(metrics: &mut std::fs::File, runner: &Runner, log: 
             rms(warm),
             rms(hot)
         );
-    }
-    if let Ok(line) = serde_json::to_string(log) {
-        let _ = writeln!(metrics, "{line}");
     }
 }
 
