@@ -75,12 +75,9 @@ enum Command {
     },
 }
 
-/// Options of `eval walk`.
+/// The walking check's robots, command and seed (`eval walk` and `eval sweep`).
 #[derive(clap::Args, Debug)]
-struct WalkArgs {
-    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped one: `default` (flat) or `nlp` (terrain).
-    #[arg(long)]
-    policy: PathBuf,
+struct CheckArgs {
     /// Robots.
     #[arg(long, default_value_t = 64)]
     robots: usize,
@@ -90,6 +87,16 @@ struct WalkArgs {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+}
+
+/// Options of `eval walk`.
+#[derive(clap::Args, Debug)]
+struct WalkArgs {
+    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped one: `default` (flat) or `nlp` (terrain).
+    #[arg(long)]
+    policy: PathBuf,
+    #[command(flatten)]
+    check: CheckArgs,
     /// Terrain: flat, nearly_flat, stairs_course, slope_course.
     #[arg(long, default_value = "flat")]
     terrain: String,
@@ -114,15 +121,8 @@ enum EvalCommand {
         /// Run folder (its checkpoints/ are checked).
         #[arg(long)]
         run_dir: PathBuf,
-        /// Robots.
-        #[arg(long, default_value_t = 64)]
-        robots: usize,
-        /// Forward command, m/s.
-        #[arg(long, default_value_t = 0.5)]
-        speed: f32,
-        /// Seed.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
+        #[command(flatten)]
+        check: CheckArgs,
         /// Check every checkpoint instead of stopping at the first pass.
         #[arg(long)]
         all: bool,
@@ -398,14 +398,14 @@ fn eval_walk(args: &WalkArgs) -> anyhow::Result<()> {
         "slope_course" => TerrainKind::SlopeCourse,
         other => bail!("unknown --terrain `{other}` (flat, nearly_flat, stairs_course, slope_course)"),
     };
-    if args.robots == 0 {
+    if args.check.robots == 0 {
         bail!("--robots must be at least 1");
     }
     let (loaded, trained) = thermoloco_learner::eval::load_trained(&args.policy)?;
     let check = thermoloco_learner::eval::WalkCheck {
-        robots: args.robots,
-        speed: args.speed,
-        seed: args.seed,
+        robots: args.check.robots,
+        speed: args.check.speed,
+        seed: args.check.seed,
         terrain,
         spawn_height_m: args.spawn_height,
         motor_c: args.motor_c,
@@ -494,8 +494,8 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Command::Eval { command: EvalCommand::Walk(args) } => eval_walk(&args),
-        Command::Eval { command: EvalCommand::Sweep { run_dir, robots, speed, seed, all, stride, json } } => {
-            eval_sweep(&run_dir, robots, speed, seed, all, stride, json.as_deref())
+        Command::Eval { command: EvalCommand::Sweep { run_dir, check, all, stride, json } } => {
+            eval_sweep(&run_dir, check.robots, check.speed, check.seed, all, stride, json.as_deref())
         }
         Command::Export { policy, out } => {
             let source = thermoloco_learner::checkpoint::load(&policy)?;
