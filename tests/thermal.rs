@@ -113,3 +113,29 @@ fn a_fall_ends_the_trial_and_the_reset_temperatures_do_not_count() {
     assert_eq!(walk.seconds_to_60c, None);
     assert!(walk.final_temperatures_c.iter().all(|value| (29.0..40.0).contains(value)), "{walk:?}");
 }
+
+/// `Collapse` trained under other env settings.
+struct CollapseTrainedUnder(EnvConfig);
+
+impl calibration::Driver for CollapseTrainedUnder {
+    fn trained_env(&self) -> EnvConfig {
+        self.0.clone()
+    }
+
+    fn actions(&mut self, envs: &thermoloco_envs::VecEnv, step: usize) -> calibration::DriverActions {
+        Collapse.actions(envs, step)
+    }
+}
+
+#[test]
+fn a_scenario_runs_in_the_env_settings_its_driver_was_trained_under() {
+    // The same actions move the joints 1 rad from default with the A1's action scale (0.25) and
+    // 0.04 rad with a driver trained at scale 0.01: the first robot falls, the second stands.
+    let scenario = CalibrationScenario { max_duration_s: 8.0, ..CalibrationScenario::default() };
+    let mut trained = EnvConfig::default();
+    let falls = calibration::run_with(&scenario, &mut CollapseTrainedUnder(trained.clone())).unwrap();
+    assert!(falls.terminated_s.is_some(), "{falls:?}");
+    trained.control.action_scale = 0.01;
+    let stands = calibration::run_with(&scenario, &mut CollapseTrainedUnder(trained)).unwrap();
+    assert_eq!(stands.terminated_s, None, "{stands:?}");
+}

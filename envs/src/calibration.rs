@@ -88,6 +88,11 @@ pub trait Driver {
     fn stage(&self) -> Stage {
         Stage::Nominal
     }
+    /// The env settings the driver was trained under (the defaults unless overridden); a scenario
+    /// keeps their physics, control, observations (noise off), rewards and termination.
+    fn trained_env(&self) -> EnvConfig {
+        EnvConfig::default()
+    }
     /// Actions for policy step `step` given the envs' current state and observations.
     fn actions(&mut self, envs: &VecEnv, step: usize) -> DriverActions;
 }
@@ -135,6 +140,32 @@ fn straight_commands(config: &mut EnvConfig, speed: f32) {
     config.commands.zero_below = 0.0;
 }
 
+/// A scenario's envs: the driver's trained physics, control, observations (noise off), rewards and
+/// termination; the scenario's count, terrain, randomisation, episode length and thermal model.
+fn scenario_env(
+    driver: &dyn Driver,
+    num_envs: usize,
+    terrain: TerrainConfig,
+    randomization: RandomizationConfig,
+    episode_length_s: f32,
+    params: Option<ThermalParams>,
+) -> EnvConfig {
+    let trained = driver.trained_env();
+    EnvConfig {
+        num_envs,
+        stage: driver.stage(),
+        sim: SimConfig { episode_length_s, ..trained.sim },
+        control: trained.control,
+        terrain,
+        randomization,
+        observations: ObservationConfig { noise: false, ..trained.observations },
+        rewards: trained.rewards,
+        termination: trained.termination,
+        thermal: crate::thermal::ThermalConfig { params, ..Default::default() },
+        ..EnvConfig::default()
+    }
+}
+
 /// Runs the walk under the scripted trot and the cooling analysis.
 pub fn run(scenario: &CalibrationScenario) -> Result<CalibrationReport> {
     run_with(scenario, &mut ScriptedTrot::new(1, scenario.speed_m_s))
@@ -142,16 +173,14 @@ pub fn run(scenario: &CalibrationScenario) -> Result<CalibrationReport> {
 
 /// Runs the walk under `driver` and the cooling analysis.
 pub fn run_with(scenario: &CalibrationScenario, driver: &mut dyn Driver) -> Result<CalibrationReport> {
-    let mut config = EnvConfig {
-        num_envs: 1,
-        stage: driver.stage(),
-        observations: ObservationConfig { noise: false, ..ObservationConfig::default() },
-        terrain: TerrainConfig::flat(),
-        randomization: RandomizationConfig { added_mass_kg: [scenario.payload_kg; 2], ..RandomizationConfig::none() },
-        sim: SimConfig { episode_length_s: scenario.max_duration_s + 10.0, ..SimConfig::default() },
-        thermal: crate::thermal::ThermalConfig { params: scenario.params.clone(), ..Default::default() },
-        ..EnvConfig::default()
-    };
+    let mut config = scenario_env(
+        driver,
+        1,
+        TerrainConfig::flat(),
+        RandomizationConfig { added_mass_kg: [scenario.payload_kg; 2], ..RandomizationConfig::none() },
+        scenario.max_duration_s + 10.0,
+        scenario.params.clone(),
+    );
     straight_commands(&mut config, scenario.speed_m_s);
     let dt = config.policy_dt();
     let mut envs = VecEnv::new(config, 1)?;
@@ -262,20 +291,9 @@ pub fn run_course_with(
     driver: &mut dyn Driver,
 ) -> Result<CourseReport> {
     let terrain = TerrainConfig { kind, ..TerrainConfig::default() };
-    let mut config = EnvConfig {
-        num_envs: trials,
-        stage: driver.stage(),
-        observations: ObservationConfig { noise: false, ..ObservationConfig::default() },
-        terrain,
-        randomization: RandomizationConfig {
-            added_mass_kg: [3.0, 3.0],
-            xy_offset_m: 0.3,
-            ..RandomizationConfig::none()
-        },
-        sim: SimConfig { episode_length_s: 40.0, ..SimConfig::default() },
-        thermal: crate::thermal::ThermalConfig { params, ..Default::default() },
-        ..EnvConfig::default()
-    };
+    let randomization =
+        RandomizationConfig { added_mass_kg: [3.0, 3.0], xy_offset_m: 0.3, ..RandomizationConfig::none() };
+    let mut config = scenario_env(driver, trials, terrain, randomization, 40.0, params);
     straight_commands(&mut config, 1.0);
     let dt = config.policy_dt();
     let mut envs = VecEnv::new(config, 1)?;

@@ -138,6 +138,9 @@ impl EnvConfig {
         }
         range("thermal.initial_motor_c", self.thermal.initial_motor_c)?;
         range("thermal.ambient_c", self.thermal.ambient_c)?;
+        if let crate::thermal::InitialMotorDraw::PerRobot { spread_c } = self.thermal.initial_motor_draw {
+            non_negative("thermal.initial_motor_draw.spread_c", spread_c)?;
+        }
         positive("thermal.sigma", self.thermal.sigma)?;
         if let crate::thermal::Protection::Derate { factor } = self.thermal.protection {
             if !(0.0..=1.0).contains(&factor) {

@@ -27,7 +27,7 @@ pub struct FrameInputs<'a> {
 }
 
 /// Command scales of legged_gym: (lin_vel, lin_vel, ang_vel) = (2, 2, 0.25).
-fn command_scales(config: &ObservationConfig) -> [f32; 3] {
+pub fn command_scales(config: &ObservationConfig) -> [f32; 3] {
     [config.lin_vel_scale, config.lin_vel_scale, config.ang_vel_scale]
 }
 

@@ -72,10 +72,8 @@ fn stage_kind(args: &TrainArgs) -> anyhow::Result<Option<StageKind>> {
 
 fn run_pipeline(args: &TrainArgs, config: &TrainConfig, rollouts: &Rollouts) -> anyhow::Result<()> {
     std::fs::create_dir_all(&config.run_dir).with_context(|| format!("cannot create {}", config.run_dir.display()))?;
-    let metrics_path = config.run_dir.join("metrics.jsonl");
-    let mut metrics = std::fs::OpenOptions::new().create(true).append(true).open(&metrics_path)?;
     let mut progress = |runner: &Runner, log: &IterationLog| {
-        print_progress(&mut metrics, runner, log);
+        print_progress(runner, log);
         let hub = match rollouts {
             Rollouts::Remote(slot) => slot.current().ok(),
             Rollouts::InProcess => None,

@@ -277,6 +277,11 @@ impl TrainConfig {
         Ok(config)
     }
 
+    /// The whole config as TOML, which `from_toml_str` reads back to the same config.
+    pub fn to_toml_string(&self) -> Result<String> {
+        Ok(toml::to_string_pretty(self)?)
+    }
+
     /// Threads for env stepping and torch: `threads`, or every core when it is 0.
     pub fn resolved_threads(&self) -> usize {
         if self.threads > 0 {
@@ -365,6 +370,21 @@ mod tests {
         let paper = TrainConfig::paper();
         assert_eq!(paper.nominal_iterations(), 6000);
         assert_eq!(paper.samples_per_iteration(), 4096 * 100);
+    }
+
+    #[test]
+    fn every_preset_prints_as_toml_that_reads_back_to_itself() {
+        for name in ["laptop", "flat", "legged_gym_flat", "paper", "smoke"] {
+            let preset = TrainConfig::preset(name).unwrap();
+            let text = preset.to_toml_string().unwrap();
+            assert_eq!(TrainConfig::from_toml_str(&text).unwrap(), preset, "{name}:\n{text}");
+        }
+        let mut per_robot = TrainConfig::laptop();
+        per_robot.env.thermal.initial_motor_draw =
+            thermoloco_envs::thermal::InitialMotorDraw::PerRobot { spread_c: 5.0 };
+        let text = per_robot.to_toml_string().unwrap();
+        assert!(text.contains("mode = \"per_robot\""), "{text}");
+        assert_eq!(TrainConfig::from_toml_str(&text).unwrap(), per_robot);
     }
 
     #[test]

@@ -22,6 +22,9 @@ pub enum LearnerError {
         #[source]
         source: toml::de::Error,
     },
+    /// A config could not be written as TOML.
+    #[error("cannot write config as toml: {0}")]
+    TomlWrite(#[from] toml::ser::Error),
     /// A checkpoint is missing, truncated or corrupted; names the path.
     #[error("bad checkpoint {path}: {reason}")]
     Checkpoint {

@@ -277,6 +277,8 @@ fn trained_of(found: &checkpoint::Checkpoint) -> Result<(TrainedPolicy, crate::T
 pub struct PolicyDriver<'a> {
     /// The policy.
     pub policy: &'a TrainedPolicy,
+    /// The config it was trained under (its env settings drive the scenarios' envs).
+    pub trained: &'a crate::TrainConfig,
 }
 
 impl thermoloco_envs::calibration::Driver for PolicyDriver<'_> {
@@ -285,6 +287,10 @@ impl thermoloco_envs::calibration::Driver for PolicyDriver<'_> {
             TrainedPolicy::Nominal { stage, .. } => *stage,
             TrainedPolicy::Residual(_) => Stage::Residual,
         }
+    }
+
+    fn trained_env(&self) -> EnvConfig {
+        self.trained.env.clone()
     }
 
     fn actions(&mut self, envs: &VecEnv, _step: usize) -> DriverActions {
@@ -299,11 +305,11 @@ impl thermoloco_envs::calibration::Driver for PolicyDriver<'_> {
     }
 }
 
-/// The thermal calibration with a trained policy: the flat 3 kg walk from 30 C and, on the stairs
+/// The thermal calibration with a trained policy (in the envs of `trained`, its config): the flat 3 kg walk from 30 C and, on the stairs
 /// and slope courses, `trials` trials from 58 C (the paper's Table II heating check).
-pub fn calibrate(policy: &TrainedPolicy, trials: usize) -> Result<serde_json::Value> {
+pub fn calibrate(policy: &TrainedPolicy, trained: &crate::TrainConfig, trials: usize) -> Result<serde_json::Value> {
     use thermoloco_envs::calibration::{self, CalibrationScenario};
-    let mut driver = PolicyDriver { policy };
+    let mut driver = PolicyDriver { policy, trained };
     let report = calibration::run_with(&CalibrationScenario::default(), &mut driver)?;
     let mut value = serde_json::to_value(&report).map_err(|error| invalid("calibrate", error.to_string()))?;
     let mut courses = Vec::new();

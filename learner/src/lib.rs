@@ -11,6 +11,8 @@ pub mod curriculum;
 pub mod error;
 pub mod eval;
 pub mod him;
+pub mod long_horizon;
+pub mod metrics_log;
 pub mod networks;
 pub mod pipeline;
 pub mod policies;

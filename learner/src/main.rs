@@ -1,12 +1,12 @@
 //! `thermoloco`: the user-facing CLI (train, config check).
 
-use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 use thermoloco_learner::{IterationLog, Runner, TrainConfig};
 
+mod cli_eval;
 mod cli_train;
 
 /// Thermal-aware quadruped locomotion training.
@@ -56,7 +56,7 @@ enum Command {
     /// Evaluations against a trained policy.
     Eval {
         #[command(subcommand)]
-        command: EvalCommand,
+        command: cli_eval::EvalCommand,
     },
     /// Writes the acting part of a nominal checkpoint (actor, encoder, std) as a small checkpoint
     /// folder, the form shipped in learner/policies/.
@@ -72,66 +72,6 @@ enum Command {
     Bench {
         #[command(subcommand)]
         command: BenchCommand,
-    },
-}
-
-/// The walking check's robots, command and seed (`eval walk` and `eval sweep`).
-#[derive(clap::Args, Debug)]
-struct CheckArgs {
-    /// Robots.
-    #[arg(long, default_value_t = 64)]
-    robots: usize,
-    /// Forward command, m/s.
-    #[arg(long, default_value_t = 0.5)]
-    speed: f32,
-    /// Seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-}
-
-/// Options of `eval walk`.
-#[derive(clap::Args, Debug)]
-struct WalkArgs {
-    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped one: `default` (flat) or `nlp` (terrain).
-    #[arg(long)]
-    policy: PathBuf,
-    #[command(flatten)]
-    check: CheckArgs,
-    /// Terrain: flat, nearly_flat, stairs_course, slope_course.
-    #[arg(long, default_value = "flat")]
-    terrain: String,
-    /// Base height at the start, m (default: standing on the ground in the default pose, no drop).
-    #[arg(long)]
-    spawn_height: Option<f32>,
-    /// Every motor's temperature at the start, C (ambient 25 C; a residual policy reacts to it).
-    #[arg(long, default_value_t = 30.0)]
-    motor_c: f32,
-    /// Where to write the JSON report.
-    #[arg(long)]
-    json: Option<PathBuf>,
-}
-
-#[derive(Subcommand, Debug)]
-enum EvalCommand {
-    /// The walking check: robots standing on flat ground, commanded forward for 20 s.
-    Walk(WalkArgs),
-    /// The walking check on a run's checkpoints, oldest first, up to the first that passes: when a
-    /// run first walked (wall time, samples).
-    Sweep {
-        /// Run folder (its checkpoints/ are checked).
-        #[arg(long)]
-        run_dir: PathBuf,
-        #[command(flatten)]
-        check: CheckArgs,
-        /// Check every checkpoint instead of stopping at the first pass.
-        #[arg(long)]
-        all: bool,
-        /// Check every this many checkpoints.
-        #[arg(long, default_value_t = 1)]
-        stride: usize,
-        /// Where to write the JSON rows.
-        #[arg(long)]
-        json: Option<PathBuf>,
     },
 }
 
@@ -276,6 +216,15 @@ enum ConfigCommand {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Print a preset or file as a complete TOML config, a starting point for `--config FILE`.
+    Show {
+        /// Preset name.
+        #[arg(long, default_value = "laptop")]
+        preset: String,
+        /// TOML config (replaces the preset).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
 }
 
 pub(crate) fn load_config(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<TrainConfig> {
@@ -288,13 +237,8 @@ pub(crate) fn load_config(preset: &str, path: &Option<PathBuf>) -> anyhow::Resul
     }
 }
 
-pub(crate) fn print_progress(metrics: &mut std::fs::File, runner: &Runner, log: &IterationLog) {
-    // The metrics line first: the iteration's checkpoint is already written, and printing can block
-    // on a stalled stdout pipe (a container being stopped), so a kill there would lose the line and
-    // the resumed run would skip the iteration in metrics.jsonl.
-    if let Ok(line) = serde_json::to_string(log) {
-        let _ = writeln!(metrics, "{line}");
-    }
+/// Prints one iteration's line (the runner has already appended it to RUN_DIR/metrics.jsonl).
+pub(crate) fn print_progress(runner: &Runner, log: &IterationLog) {
     let frac = log.track_lin_frac.map_or("-".to_string(), |value| format!("{value:.3}"));
     println!(
         "{} it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | std {:.2} | lr {:.2e}",
@@ -383,82 +327,6 @@ fn bench_ppo(
     Ok(())
 }
 
-fn eval_walk(args: &WalkArgs) -> anyhow::Result<()> {
-    use thermoloco_envs::terrain::TerrainKind;
-    if args.spawn_height.is_some_and(|height| !(height.is_finite() && (0.1..=2.0).contains(&height))) {
-        bail!("--spawn-height must be between 0.1 and 2 m");
-    }
-    if !(args.motor_c.is_finite() && (-20.0..=120.0).contains(&args.motor_c)) {
-        bail!("--motor-c must be between -20 and 120 C");
-    }
-    let terrain = match args.terrain.as_str() {
-        "flat" => TerrainKind::Flat,
-        "nearly_flat" => TerrainKind::NearlyFlat,
-        "stairs_course" => TerrainKind::StairsCourse,
-        "slope_course" => TerrainKind::SlopeCourse,
-        other => bail!("unknown --terrain `{other}` (flat, nearly_flat, stairs_course, slope_course)"),
-    };
-    if args.check.robots == 0 {
-        bail!("--robots must be at least 1");
-    }
-    let (loaded, trained) = thermoloco_learner::eval::load_trained(&args.policy)?;
-    let check = thermoloco_learner::eval::WalkCheck {
-        robots: args.check.robots,
-        speed: args.check.speed,
-        seed: args.check.seed,
-        terrain,
-        spawn_height_m: args.spawn_height,
-        motor_c: args.motor_c,
-        ..Default::default()
-    };
-    let report = thermoloco_learner::eval::walk(&loaded, &trained, &check)?;
-    let text = serde_json::to_string_pretty(&report)?;
-    println!("{text}");
-    if let Some(path) = &args.json {
-        std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    Ok(())
-}
-
-fn eval_sweep(
-    run_dir: &std::path::Path,
-    robots: usize,
-    speed: f32,
-    seed: u64,
-    all: bool,
-    stride: usize,
-    json: Option<&std::path::Path>,
-) -> anyhow::Result<()> {
-    if robots == 0 || stride == 0 {
-        bail!("--robots and --stride must be at least 1");
-    }
-    let check = thermoloco_learner::eval::WalkCheck { robots, speed, seed, ..Default::default() };
-    let rows = thermoloco_learner::eval::sweep(run_dir, &check, all, stride, |row| {
-        println!(
-            "iteration {:>6} | {:>9} samples | {:>7.0} s | speed error {:.3} m/s | mean speed {:.3} m/s | terminations {} | upright {:.3} | {}",
-            row.iteration,
-            row.samples,
-            row.wall_time_s,
-            row.report.mean_speed_error,
-            row.report.mean_speed,
-            row.report.terminations,
-            row.report.upright_fraction,
-            if row.report.passed { "PASS" } else { "fail" }
-        );
-    })?;
-    match rows.iter().find(|row| row.report.passed) {
-        Some(row) => {
-            println!("first pass: iteration {} at {:.0} s, {} samples", row.iteration, row.wall_time_s, row.samples)
-        }
-        None => println!("no checkpoint passes the walking check"),
-    }
-    if let Some(path) = json {
-        let text = serde_json::to_string_pretty(&rows)?;
-        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    Ok(())
-}
-
 /// Lets libtorch's CPU allocator back buffers of 2 MB and more with transparent huge pages
 /// (`madvise`), unless the environment already says otherwise. Large PPO batches otherwise spend a
 /// third of their time in page faults: every minibatch's big tensors are fresh `mmap`s (BENCHMARKS.md,
@@ -483,9 +351,13 @@ fn main() -> anyhow::Result<()> {
             cli_train::train(train, Some(listen), tls)
         }
         Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(&preset, &config),
+        Command::Config { command: ConfigCommand::Show { preset, config } } => {
+            print!("{}", load_config(&preset, &config)?.to_toml_string()?);
+            Ok(())
+        }
         Command::Calibrate { policy, trials, json } => {
-            let (loaded, _) = thermoloco_learner::eval::load_trained(&policy)?;
-            let report = thermoloco_learner::eval::calibrate(&loaded, trials.max(1))?;
+            let (loaded, trained) = thermoloco_learner::eval::load_trained(&policy)?;
+            let report = thermoloco_learner::eval::calibrate(&loaded, &trained, trials.max(1))?;
             let text = serde_json::to_string_pretty(&report)?;
             println!("{text}");
             if let Some(path) = json {
@@ -493,10 +365,7 @@ fn main() -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Eval { command: EvalCommand::Walk(args) } => eval_walk(&args),
-        Command::Eval { command: EvalCommand::Sweep { run_dir, check, all, stride, json } } => {
-            eval_sweep(&run_dir, check.robots, check.speed, check.seed, all, stride, json.as_deref())
-        }
+        Command::Eval { command } => cli_eval::run(command),
         Command::Export { policy, out } => {
             let source = thermoloco_learner::checkpoint::load(&policy)?;
             let path = thermoloco_learner::checkpoint::export_policy(&source, &out)?;

@@ -10,6 +10,7 @@ use thermoloco_envs::Stage;
 
 use crate::checkpoint::{self, Checkpoint};
 use crate::error::Result;
+use crate::metrics_log::MetricsLog;
 use crate::remote::{Hub, HubSlot};
 use crate::runner::{IterationLog, Runner};
 use crate::weights;
@@ -131,6 +132,7 @@ pub fn run_stage_with(
     }
     std::fs::create_dir_all(&runner.config.run_dir)
         .map_err(|source| crate::LearnerError::Io { path: runner.config.run_dir.clone(), source })?;
+    runner.log_metrics_to(MetricsLog::open(&runner.config.run_dir, runner.iteration)?);
     let remaining = total.saturating_sub(runner.iteration);
     for _ in 0..remaining {
         let log = runner.iterate()?;

@@ -17,6 +17,7 @@ use crate::checkpoint::{self, Checkpoint, CheckpointMeta};
 use crate::config::TrainConfig;
 use crate::curriculum::{track_lin_frac, CurriculumContext, CurriculumState};
 use crate::error::{invalid, Result};
+use crate::metrics_log::MetricsLog;
 use crate::networks::{ActorCritic, NetworkSizes, NominalNetworks, ResidualNetworks, ResidualSizes};
 use crate::ppo::{Batch, EstimatorColumns, Ppo, UpdateStats};
 use crate::remote::Hub;
@@ -121,6 +122,8 @@ pub struct Runner {
     layout: ObservationLayout,
     /// Overheat limit of the thermal model, C (60).
     limit_c: f32,
+    /// Where each iteration's line goes, before its checkpoint (see `metrics_log`).
+    metrics_log: Option<MetricsLog>,
 }
 
 fn device_of(name: &str) -> Result<Device> {
@@ -293,6 +296,7 @@ impl Runner {
             context,
             layout,
             limit_c,
+            metrics_log: None,
         })
     }
 
@@ -324,6 +328,11 @@ impl Runner {
         Ok(())
     }
 
+    /// Appends every later iteration's line to `metrics_log`, each before its checkpoint.
+    pub fn log_metrics_to(&mut self, metrics_log: MetricsLog) {
+        self.metrics_log = Some(metrics_log);
+    }
+
     /// One iteration: broadcast, collect, compute returns, update, curricula, log, checkpoint.
     pub fn iterate(&mut self) -> Result<IterationLog> {
         let started = Instant::now();
@@ -341,6 +350,9 @@ impl Runner {
         let elapsed = started.elapsed().as_secs_f64();
         self.wall_time_s += elapsed;
         let log = self.summarise(&rollout, update, gather, collect_s, elapsed);
+        if let Some(metrics_log) = &mut self.metrics_log {
+            metrics_log.append(&log)?;
+        }
         if self.iteration % self.config.checkpoint_every == 0 {
             self.save_checkpoint()?;
         }

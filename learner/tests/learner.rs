@@ -198,8 +198,9 @@ fn calibration_drives_a_residual_checkpoint_on_its_frozen_nominal() {
     };
     let scenario = CalibrationScenario { max_duration_s: 3.0, ..Default::default() };
     let heat = |path: &std::path::Path| {
-        let (policy, _) = load_trained(path).unwrap();
-        let report = calibration::run_with(&scenario, &mut PolicyDriver { policy: &policy }).unwrap();
+        let (policy, trained) = load_trained(path).unwrap();
+        let report =
+            calibration::run_with(&scenario, &mut PolicyDriver { policy: &policy, trained: &trained }).unwrap();
         (matches!(policy, TrainedPolicy::Residual(_)), report.final_temperatures_c)
     };
     let (nominal_is_residual, nominal_heat) = heat(&nominal_path);
@@ -314,4 +315,35 @@ fn recorded_actor_inputs_reproduce_the_means_the_actor_acted_with() {
     let resets = rollout.dones.iter().filter(|done| **done == 1).count();
     assert!(resets > 0, "the rollout should cross at least one reset");
     assert!(worst < 1e-5, "recomputed means differ from the acted ones by {worst} ({resets} resets)");
+}
+
+#[test]
+fn the_long_horizon_walk_times_the_first_overheat_of_each_robot() {
+    use thermoloco_learner::long_horizon::{self, LongHorizon};
+    let (policy, trained) = thermoloco_learner::eval::load_trained(std::path::Path::new("default")).unwrap();
+    let walk = |motor_c: f32| {
+        let scenario = LongHorizon { robots: 4, duration_s: 10.0, motor_c, ..LongHorizon::default() };
+        long_horizon::run(&policy, &trained, &scenario, |_| {}).unwrap()
+    };
+    // From 20 C no motor gets near 60 C in 10 s.
+    let cold = walk(20.0);
+    assert_eq!(cold.overheated, 0, "{cold:?}");
+    assert!(cold.robots.iter().all(|robot| (20.0..40.0).contains(&robot.peak_c)), "{cold:?}");
+    assert_eq!(cold.overheated_by_minute, vec![0.0]);
+    assert_eq!(cold.mean_hottest_c_every_10s.len(), 1);
+    // From 60.5 C every robot's first overheat is its first policy step (20 ms), the median too.
+    let hot = walk(60.5);
+    assert_eq!(hot.overheated, 4, "{hot:?}");
+    for robot in &hot.robots {
+        assert!(robot.first_overheat_s.is_some_and(|time| time <= 0.021), "{robot:?}");
+        assert!(robot.peak_c >= 60.4 && robot.overheated_motor.is_some(), "{robot:?}");
+    }
+    assert!(hot.median_first_overheat_s.is_some_and(|time| time <= 0.021), "{hot:?}");
+    assert_eq!(hot.overheated_by_minute, vec![1.0]);
+    // From 59.9 C (ambient 0 to 35 C) some motors heat past 60 C and some cool: a robot counts as
+    // overheated exactly when its peak passed 60 C.
+    let edge = walk(59.9);
+    for robot in &edge.robots {
+        assert_eq!(robot.first_overheat_s.is_some(), robot.peak_c > 60.0, "{robot:?}");
+    }
 }

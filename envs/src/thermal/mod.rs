@@ -15,7 +15,8 @@ use nalgebra::{SMatrix, SVector};
 
 pub use params::{ComputerParams, CouplingParams, MotorParams, ThermalParams, A1_THERMAL_TOML};
 pub use state::{
-    thermal_reward, thermal_weight, MotorThermalState, OverheatEvent, Protection, ThermalConfig, ThermalWeighting,
+    thermal_reward, thermal_weight, InitialMotorDraw, MotorThermalState, OverheatEvent, Protection, ThermalConfig,
+    ThermalWeighting,
 };
 
 /// Number of thermal nodes.

@@ -64,12 +64,32 @@ pub enum Protection {
     },
 }
 
+/// How the initial motor temperatures are drawn from `ThermalConfig::initial_motor_c`.
+///
+/// The paper says "motor initial temperatures are randomly initialized within [T_max - 25, T_max + 10]"
+/// and not whether per motor or per robot. Per motor (the literal reading, the default), the hottest of
+/// the 12 motors is below 50 C in 4e-5 of the robots, so training never shows a cold robot; per robot,
+/// the motors of a robot start together, as after a walk.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", tag = "mode", deny_unknown_fields)]
+pub enum InitialMotorDraw {
+    /// Each motor drawn on its own, U[low, high].
+    PerMotor,
+    /// One robot temperature U[low, high]; each motor adds U[-spread_c, spread_c], clamped to [low, high].
+    PerRobot {
+        /// Half-width of each motor's offset from the robot's temperature, C.
+        spread_c: f32,
+    },
+}
+
 /// Thermal settings of an env.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct ThermalConfig {
-    /// Initial motor temperatures, each motor drawn on its own, U[low, high], C (paper: [T_max - 25, T_max + 10]).
+    /// Initial motor temperatures U[low, high], C (paper: [T_max - 25, T_max + 10]).
     pub initial_motor_c: [f32; 2],
+    /// Per motor or per robot draw of the initial motor temperatures.
+    pub initial_motor_draw: InitialMotorDraw,
     /// Ambient temperature U[low, high], C (paper: [0, 35]).
     pub ambient_c: [f32; 2],
     /// Protection above T_max.
@@ -92,6 +112,7 @@ impl Default for ThermalConfig {
     fn default() -> Self {
         Self {
             initial_motor_c: [35.0, 70.0],
+            initial_motor_draw: InitialMotorDraw::PerMotor,
             ambient_c: [0.0, 35.0],
             protection: Protection::Off,
             weighting: ThermalWeighting::Clipped,
@@ -146,9 +167,21 @@ impl MotorThermalState {
     /// Draws ambient and motor temperatures; the computer starts at ambient plus its steady offset.
     pub fn randomise(&mut self, model: &ThermalModel, config: &ThermalConfig, rng: &mut ChaCha8Rng) {
         let ambient = f64::from(draw(rng, config.ambient_c));
+        let [low, high] = config.initial_motor_c;
         let mut motors = [0.0f64; NUM_MOTORS];
-        for value in &mut motors {
-            *value = f64::from(draw(rng, config.initial_motor_c));
+        match config.initial_motor_draw {
+            InitialMotorDraw::PerMotor => {
+                for value in &mut motors {
+                    *value = f64::from(draw(rng, config.initial_motor_c));
+                }
+            }
+            InitialMotorDraw::PerRobot { spread_c } => {
+                let robot = draw(rng, config.initial_motor_c);
+                for value in &mut motors {
+                    let offset = draw(rng, [-spread_c, spread_c]);
+                    *value = f64::from((robot + offset).clamp(low, high));
+                }
+            }
         }
         self.set(model, ambient, &motors);
     }
@@ -261,6 +294,38 @@ mod tests {
         // a cooling hot motor is rewarded
         rates[2] = -0.1;
         assert!(thermal_reward(ThermalWeighting::Clipped, -1000.0, 0.35, 60.0, &rates, &temperatures) > 99.9);
+    }
+
+    /// Share of 4000 robots whose hottest motor starts below 50 C, and the widest spread within a robot.
+    fn cold_share_and_spread(draw: InitialMotorDraw) -> (f64, f64) {
+        use rand::SeedableRng;
+        let model = ThermalModel::a1();
+        let config = ThermalConfig { initial_motor_draw: draw, ..ThermalConfig::default() };
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut state = MotorThermalState::new(25.0);
+        let (mut cold, mut widest) = (0usize, 0.0f64);
+        for _ in 0..4000 {
+            state.randomise(&model, &config, &mut rng);
+            let motors = state.motor_temperatures();
+            assert!(motors.iter().all(|t| (35.0..=70.0).contains(t)), "{motors:?}");
+            let hottest = motors.iter().cloned().fold(f32::MIN, f32::max);
+            let coldest = motors.iter().cloned().fold(f32::MAX, f32::min);
+            cold += usize::from(hottest < 50.0);
+            widest = widest.max(f64::from(hottest - coldest));
+        }
+        (cold as f64 / 4000.0, widest)
+    }
+
+    #[test]
+    fn per_robot_draws_give_cold_robots_that_per_motor_draws_do_not() {
+        // Per motor: P(hottest < 50) = (15 / 35)^12 = 3.9e-5.
+        let (cold, widest) = cold_share_and_spread(InitialMotorDraw::PerMotor);
+        assert!(cold < 0.002, "{cold}");
+        assert!(widest > 25.0, "{widest}");
+        // Per robot, spread 5: P = (10 + int_45^55 ((55 - b) / 10)^12 db) / 35 = (10 + 10 / 13) / 35 = 0.3077.
+        let (cold, widest) = cold_share_and_spread(InitialMotorDraw::PerRobot { spread_c: 5.0 });
+        assert!((cold - 0.3077).abs() < 0.03, "{cold}");
+        assert!(widest <= 10.0 + 1e-4, "{widest}");
     }
 
     #[test]
