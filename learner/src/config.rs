@@ -332,6 +332,13 @@ impl TrainConfig {
                 return Err(invalid(field, format!("must be positive, got {value}")));
             }
         }
+        let [floor, ceiling] = ppo.learning_rate_bounds;
+        if !(floor.is_finite() && ceiling.is_finite() && floor > 0.0 && floor <= ceiling) {
+            return Err(invalid(
+                "ppo.learning_rate_bounds",
+                format!("must be 0 < floor <= ceiling, got [{floor}, {ceiling}]"),
+            ));
+        }
         if !(0.0..=1.0).contains(&ppo.gamma) || !(0.0..=1.0).contains(&ppo.lambda) {
             return Err(invalid("ppo.gamma", "gamma and lambda must be in [0, 1]"));
         }
@@ -393,6 +400,8 @@ mod tests {
         assert!(error.contains("ppo.learning_rate"), "{error}");
         let error = TrainConfig::from_toml_str("[ppo]\nlearnig_rate = 1.0\n").unwrap_err().to_string();
         assert!(error.contains("learnig_rate"), "{error}");
+        let error = TrainConfig::from_toml_str("[ppo]\nlearning_rate_bounds = [1e-3, 1e-4]\n").unwrap_err().to_string();
+        assert!(error.contains("ppo.learning_rate_bounds"), "{error}");
         let error = TrainConfig::from_toml_str("device = \"tpu\"\n").unwrap_err().to_string();
         assert!(error.contains("device"), "{error}");
     }

@@ -28,6 +28,8 @@ pub struct PpoConfig {
     pub adaptive_learning_rate: bool,
     /// Desired KL of the adaptive schedule (0.01).
     pub desired_kl: f64,
+    /// Floor and ceiling of the adaptive schedule ([1e-5, 1e-2], rsl_rl's).
+    pub learning_rate_bounds: [f64; 2],
     /// Discount (0.99).
     pub gamma: f32,
     /// GAE lambda (0.95).
@@ -55,6 +57,7 @@ impl Default for PpoConfig {
             learning_rate: 1e-3,
             adaptive_learning_rate: true,
             desired_kl: 0.01,
+            learning_rate_bounds: [1e-5, 1e-2],
             gamma: 0.99,
             lambda: 0.95,
             clip: 0.2,
@@ -272,7 +275,8 @@ impl Ppo {
                 term.sum_dim_intlist([-1i64].as_slice(), false, Kind::Float).mean(Kind::Float).double_value(&[])
             });
             tracing::debug!(kl, learning_rate = self.learning_rate, "minibatch kl before its step");
-            self.learning_rate = adapt_learning_rate(self.learning_rate, kl, config.desired_kl);
+            self.learning_rate =
+                adapt_learning_rate(self.learning_rate, kl, config.desired_kl, config.learning_rate_bounds);
             stats.kl += kl;
         }
         let ratio = (&log_probs - &old_log_probs).exp();

@@ -48,12 +48,14 @@ pub fn normalise(advantages: &mut [f32]) {
     }
 }
 
-/// rsl_rl's adaptive learning rate from the mean KL of a minibatch.
-pub fn adapt_learning_rate(learning_rate: f64, kl: f64, desired_kl: f64) -> f64 {
+/// rsl_rl's adaptive learning rate from the mean KL of a minibatch, kept within `[floor, ceiling]`
+/// (rsl_rl's: [1e-5, 1e-2]).
+pub fn adapt_learning_rate(learning_rate: f64, kl: f64, desired_kl: f64, [floor, ceiling]: [f64; 2]) -> f64 {
+    debug_assert!(floor <= ceiling, "learning-rate bounds out of order");
     if kl > desired_kl * 2.0 {
-        (learning_rate / 1.5).max(1e-5)
+        (learning_rate / 1.5).max(floor)
     } else if kl < desired_kl / 2.0 && kl > 0.0 {
-        (learning_rate * 1.5).min(1e-2)
+        (learning_rate * 1.5).min(ceiling)
     } else {
         learning_rate
     }
@@ -62,6 +64,8 @@ pub fn adapt_learning_rate(learning_rate: f64, kl: f64, desired_kl: f64) -> f64 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const RSL_RL: [f64; 2] = [1e-5, 1e-2];
 
     #[test]
     fn gae_by_hand() {
@@ -93,11 +97,14 @@ mod tests {
 
     #[test]
     fn adaptive_learning_rate_by_hand() {
-        assert!((adapt_learning_rate(1e-3, 0.05, 0.01) - 1e-3 / 1.5).abs() < 1e-12);
-        assert!((adapt_learning_rate(1e-3, 0.001, 0.01) - 1.5e-3).abs() < 1e-12);
-        assert_eq!(adapt_learning_rate(1e-3, 0.01, 0.01), 1e-3);
-        assert_eq!(adapt_learning_rate(1e-3, 0.0, 0.01), 1e-3);
-        assert_eq!(adapt_learning_rate(1.2e-5, 1.0, 0.01), 1e-5);
-        assert_eq!(adapt_learning_rate(9e-3, 0.0001, 0.01), 1e-2);
+        assert!((adapt_learning_rate(1e-3, 0.05, 0.01, RSL_RL) - 1e-3 / 1.5).abs() < 1e-12);
+        assert!((adapt_learning_rate(1e-3, 0.001, 0.01, RSL_RL) - 1.5e-3).abs() < 1e-12);
+        assert_eq!(adapt_learning_rate(1e-3, 0.01, 0.01, RSL_RL), 1e-3);
+        assert_eq!(adapt_learning_rate(1e-3, 0.0, 0.01, RSL_RL), 1e-3);
+        assert_eq!(adapt_learning_rate(1.2e-5, 1.0, 0.01, RSL_RL), 1e-5);
+        assert_eq!(adapt_learning_rate(9e-3, 0.0001, 0.01, RSL_RL), 1e-2);
+        // A lower ceiling caps the growth, a higher floor the decay.
+        assert_eq!(adapt_learning_rate(9e-4, 0.0001, 0.01, [1e-5, 1e-3]), 1e-3);
+        assert_eq!(adapt_learning_rate(1.2e-4, 1.0, 0.01, [1e-4, 1e-3]), 1e-4);
     }
 }
