@@ -52,13 +52,15 @@ pub fn normalise(advantages: &mut [f32]) {
 /// (rsl_rl's: [1e-5, 1e-2]).
 pub fn adapt_learning_rate(learning_rate: f64, kl: f64, desired_kl: f64, [floor, ceiling]: [f64; 2]) -> f64 {
     debug_assert!(floor <= ceiling, "learning-rate bounds out of order");
-    if kl > desired_kl * 2.0 {
-        (learning_rate / 1.5).max(floor)
+    let adapted = if kl > desired_kl * 2.0 {
+        learning_rate / 1.5
     } else if kl < desired_kl / 2.0 && kl > 0.0 {
-        (learning_rate * 1.5).min(ceiling)
+        learning_rate * 1.5
     } else {
         learning_rate
-    }
+    };
+    // Also brings a rate from outside the bounds (a run resumed under a lower ceiling) inside them.
+    adapted.clamp(floor, ceiling)
 }
 
 #[cfg(test)]
@@ -106,5 +108,7 @@ mod tests {
         // A lower ceiling caps the growth, a higher floor the decay.
         assert_eq!(adapt_learning_rate(9e-4, 0.0001, 0.01, [1e-5, 1e-3]), 1e-3);
         assert_eq!(adapt_learning_rate(1.2e-4, 1.0, 0.01, [1e-4, 1e-3]), 1e-4);
+        // A run resumed under a lower ceiling comes down to it even with the KL on target.
+        assert_eq!(adapt_learning_rate(1e-2, 0.01, 0.01, [1e-5, 1e-3]), 1e-3);
     }
 }
