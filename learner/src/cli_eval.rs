@@ -121,9 +121,7 @@ fn eval_walk(args: &WalkArgs) -> anyhow::Result<()> {
     if args.spawn_height.is_some_and(|height| !(height.is_finite() && (0.1..=2.0).contains(&height))) {
         bail!("--spawn-height must be between 0.1 and 2 m");
     }
-    if !(args.motor_c.is_finite() && (-20.0..=120.0).contains(&args.motor_c)) {
-        bail!("--motor-c must be between -20 and 120 C");
-    }
+    check_motor_c(args.motor_c)?;
     let terrain = match args.terrain.as_str() {
         "flat" => TerrainKind::Flat,
         "nearly_flat" => TerrainKind::NearlyFlat,
@@ -192,6 +190,13 @@ fn eval_sweep(
     Ok(())
 }
 
+fn check_motor_c(motor_c: f32) -> anyhow::Result<()> {
+    if !(motor_c.is_finite() && (-20.0..=120.0).contains(&motor_c)) {
+        bail!("--motor-c must be between -20 and 120 C");
+    }
+    Ok(())
+}
+
 fn eval_long_horizon(args: &LongHorizonArgs) -> anyhow::Result<()> {
     if args.robots == 0 {
         bail!("--robots must be at least 1");
@@ -206,9 +211,7 @@ fn eval_long_horizon(args: &LongHorizonArgs) -> anyhow::Result<()> {
             bail!("{flag} must be zero or more, got {value}");
         }
     }
-    if !(args.motor_c.is_finite() && (-20.0..=120.0).contains(&args.motor_c)) {
-        bail!("--motor-c must be between -20 and 120 C");
-    }
+    check_motor_c(args.motor_c)?;
     let (loaded, trained) = thermoloco_learner::eval::load_trained(&args.policy)?;
     let scenario = thermoloco_learner::long_horizon::LongHorizon {
         robots: args.robots,

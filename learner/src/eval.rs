@@ -10,7 +10,7 @@
 use std::path::Path;
 
 use serde::Serialize;
-use thermoloco_actor::{NominalPolicy, ResidualPolicy, RolloutWorker};
+use thermoloco_actor::{NominalPolicy, ResidualPolicy, Rollout, RolloutWorker};
 use thermoloco_envs::calibration::DriverActions;
 use thermoloco_envs::config::{RandomizationConfig, SimConfig};
 use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
@@ -121,10 +121,7 @@ pub fn walk(policy: &TrainedPolicy, trained: &crate::TrainConfig, check: &WalkCh
     let steps = (check.duration_s / trained.env.policy_dt()).round() as usize;
     let settle = (2.0 / trained.env.policy_dt()).round() as usize;
     let mut worker = RolloutWorker::new(envs, check.seed);
-    let rollout = match policy {
-        TrainedPolicy::Nominal { policy, .. } => worker.collect(policy, steps, true)?,
-        TrainedPolicy::Residual(policy) => worker.collect_residual(policy, steps, true)?,
-    };
+    let rollout = policy.act(&mut worker, steps)?;
     let critic = layout.critic_size;
     let (mut error_sum, mut speed_sum, mut counted, mut upright) = (0.0f64, 0.0f64, 0usize, 0usize);
     let cos_limit = 25f32.to_radians().cos();
@@ -234,6 +231,16 @@ pub enum TrainedPolicy {
     },
     /// The residual policy with the frozen nominal it was trained on.
     Residual(ResidualPolicy),
+}
+
+impl TrainedPolicy {
+    /// Steps `worker`'s envs for `steps` policy steps, acting with the means (a residual on its frozen nominal).
+    pub fn act(&self, worker: &mut RolloutWorker, steps: usize) -> Result<Rollout> {
+        Ok(match self {
+            TrainedPolicy::Nominal { policy, .. } => worker.collect(policy, steps, true)?,
+            TrainedPolicy::Residual(policy) => worker.collect_residual(policy, steps, true)?,
+        })
+    }
 }
 
 /// Loads any trained checkpoint (nominal, MTP or residual) or shipped policy for the evaluations;

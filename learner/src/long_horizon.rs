@@ -141,10 +141,7 @@ pub fn run(
     let mut outcomes: Vec<Option<RobotWalk>> = vec![None; scenario.robots];
     let mut hottest_every_10s = Vec::new();
     for index in 0..chunks {
-        let rollout = match policy {
-            TrainedPolicy::Nominal { policy, .. } => worker.collect(policy, chunk, true)?,
-            TrainedPolicy::Residual(policy) => worker.collect_residual(policy, chunk, true)?,
-        };
+        let rollout = policy.act(&mut worker, chunk)?;
         let start_s = (index * chunk) as f32 * dt;
         let critic = layout.critic_size;
         for step in 0..chunk {
