@@ -6,7 +6,7 @@
 
 use thermoloco_envs::config::RandomizationConfig;
 use thermoloco_envs::terrain::TerrainConfig;
-use thermoloco_learner::{Runner, TrainConfig};
+use thermoloco_train::{Runner, TrainConfig};
 
 #[test]
 fn ppo_improves_the_standing_task() {

@@ -10,7 +10,7 @@ use thermoloco_proto::v1::learner_client::LearnerClient;
 use thermoloco_proto::v1::{
     HeartbeatRequest, PolicyRequest, PolicyUpdate, RegisterReply, RegisterRequest, RolloutAck, RolloutChunk,
 };
-use thermoloco_proto::{decode_any_f32, v1::Tensor as WireTensor};
+use thermoloco_proto::{decode_any_f32, transport, v1::Tensor as WireTensor};
 use tokio::sync::watch;
 use tonic::metadata::MetadataValue;
 use tonic::service::interceptor::InterceptedService;
@@ -18,7 +18,8 @@ use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 
 use crate::error::{ActorError, Result};
 use crate::mlp::{NamedTensors, Tensor};
-use crate::policy::{NominalPolicy, PolicyShape, ResidualPolicy};
+use crate::acting::ActingPolicy;
+use crate::policy::{NominalPolicy, PolicyShape};
 use crate::rollout::{Rollout, RolloutWorker};
 use crate::wire::{self, ChunkHeader};
 
@@ -85,10 +86,10 @@ pub async fn connect_with_tls(url: &str, token: &str, tls: Option<&ClientTls>, m
     let mut endpoint = Endpoint::from_shared(url.to_string())
         .map_err(|error| ActorError::Transport(format!("bad learner url `{url}`: {error}")))?
         .connect_timeout(Duration::from_secs(2))
-        .initial_stream_window_size(8 * 1024 * 1024)
-        .initial_connection_window_size(16 * 1024 * 1024)
-        .http2_keep_alive_interval(Duration::from_secs(5))
-        .keep_alive_timeout(Duration::from_secs(5));
+        .initial_stream_window_size(transport::STREAM_WINDOW_BYTES)
+        .initial_connection_window_size(transport::CONNECTION_WINDOW_BYTES)
+        .http2_keep_alive_interval(transport::KEEPALIVE)
+        .keep_alive_timeout(transport::KEEPALIVE);
     if let Some(tls) = tls {
         let mut config = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(&tls.ca_pem));
         if let Some(domain) = &tls.domain {
@@ -139,12 +140,6 @@ fn sizes(values: &[u32]) -> Vec<usize> {
     values.iter().map(|value| *value as usize).collect()
 }
 
-/// The policy of one update: nominal (nominal and MTP stages) or residual on the frozen nominal.
-enum ActingPolicy {
-    Nominal(NominalPolicy),
-    Residual(ResidualPolicy),
-}
-
 fn build_policy(
     reply: &RegisterReply,
     layout: &ObservationLayout,
@@ -159,27 +154,18 @@ fn build_policy(
         estimator,
     };
     let tensors = named_tensors(&update.tensors)?;
-    if layout.stage != Stage::Residual {
-        return Ok(ActingPolicy::Nominal(NominalPolicy::from_tensors(
-            shape(layout.actor_block("v_hat").is_some()),
-            &tensors,
-        )?));
-    }
-    if !update.frozen.is_empty() {
+    if layout.stage == Stage::Residual && !update.frozen.is_empty() {
+        // The frozen nominal of stage 2 always has the HIM encoder (eq. 5 needs its latent).
         *frozen = Some(NominalPolicy::from_tensors(shape(true), &named_tensors(&update.frozen)?)?);
     }
-    let nominal = frozen.clone().ok_or(ActorError::BadReply {
-        field: "frozen",
-        reason: "the residual stage's first update carries no frozen nominal".into(),
-    })?;
-    let (latent_offset, _) = layout.actor_block("latent").expect("the residual layout has a latent block");
-    Ok(ActingPolicy::Residual(ResidualPolicy::from_tensors(
-        nominal,
-        layout.actor_size,
-        latent_offset,
-        &sizes(&reply.residual_hidden),
-        &tensors,
-    )?))
+    if layout.stage == Stage::Residual && frozen.is_none() {
+        return Err(ActorError::BadReply {
+            field: "frozen",
+            reason: "the residual stage's first update carries no frozen nominal".into(),
+        });
+    }
+    let estimator = layout.actor_block("v_hat").is_some();
+    ActingPolicy::build(shape(estimator), layout, &sizes(&reply.residual_hidden), &tensors, frozen.clone())
 }
 
 fn apply_curriculum(envs: &mut VecEnv, update: &PolicyUpdate) -> Result<()> {
@@ -310,10 +296,7 @@ async fn collect_and_send(
                 outbox.send(streamer.ready(rollout, steps_done));
             }
         };
-        let rollout = match &policy {
-            ActingPolicy::Nominal(policy) => worker.collect_streaming(policy, steps, false, &mut send_ready),
-            ActingPolicy::Residual(policy) => worker.collect_residual_streaming(policy, steps, false, &mut send_ready),
-        };
+        let rollout = worker.collect(&policy, steps, false, &mut send_ready);
         if let (Ok(rollout), true) = (&rollout, outbox.open) {
             outbox.send(streamer.finish(rollout));
         }

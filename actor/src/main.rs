@@ -56,9 +56,8 @@ fn tls(args: &Args) -> anyhow::Result<Option<ClientTls>> {
 
 fn token(args: &Args) -> anyhow::Result<String> {
     if let Some(path) = &args.token_file {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("cannot read --token-file {}", path.display()))?;
-        return Ok(text.trim().to_string());
+        return thermoloco_proto::transport::read_token_file(path)
+            .with_context(|| format!("cannot read --token-file {}", path.display()));
     }
     args.token.clone().context("no token: give --token, THERMOLOCO_TOKEN or --token-file")
 }

@@ -7,7 +7,8 @@ use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_envs::{EpisodeReport, VecEnv};
 
 use crate::error::Result;
-use crate::policy::{gaussian_log_prob, NominalPolicy, ResidualPolicy};
+use crate::acting::{fill_latent, ActingPolicy};
+use crate::policy::gaussian_log_prob;
 
 /// One rollout of `steps` policy steps of `envs` envs, time-major ([T, N, ...]) flat buffers.
 #[derive(Debug, Clone, Default)]
@@ -78,109 +79,73 @@ impl RolloutWorker {
         self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_ac70);
     }
 
-    /// Collects `steps` policy steps; `deterministic` acts with the means (evaluation).
-    pub fn collect(&mut self, policy: &NominalPolicy, steps: usize, deterministic: bool) -> Result<Rollout> {
-        self.collect_streaming(policy, steps, deterministic, &mut |_, _| {})
-    }
-
-    /// [`Self::collect`], calling `after_step(rollout, steps_done)` after each step, so that the
-    /// steps so far can be sent while the next ones are simulated.
-    pub fn collect_streaming(
+    /// Collects `steps` policy steps with `policy`; `deterministic` acts with the means
+    /// (evaluation). `after_step(rollout, steps_done)` is called after each step, so that the steps
+    /// so far can be sent while the next ones are simulated (pass `&mut |_, _| {}` otherwise).
+    ///
+    /// In stage 2 the frozen nominal acts with its mean and the residual samples its correction;
+    /// the critic rows get the frozen encoder's latent (`ActingPolicy::critic_latent`), and where an
+    /// episode ended, the terminal critic row gets the latent of the history it ended with (the new
+    /// episode's history only starts the next step).
+    pub fn collect(
         &mut self,
-        policy: &NominalPolicy,
+        policy: &ActingPolicy,
         steps: usize,
         deterministic: bool,
         after_step: &mut dyn FnMut(&Rollout, usize),
     ) -> Result<Rollout> {
         let count = self.envs.num_envs();
         let layout = self.envs.layout().clone();
-        let mut rollout = Rollout { steps, envs: count, std: policy.std.clone(), ..Rollout::default() };
-        rollout.histories.reserve(steps * count * layout.history_size);
-        rollout.critic.reserve(steps * count * layout.critic_size);
-        for step in 0..steps {
-            let buffers = self.envs.buffers();
-            rollout.histories.extend_from_slice(&buffers.histories);
-            rollout.critic.extend_from_slice(&buffers.critic);
-            let output = policy.forward(&buffers.histories, count);
-            let actions = self.sample(&output.mean, &policy.std, deterministic, &mut rollout.log_probs);
-            let buffers = self.envs.step(&actions, None)?;
-            rollout.rewards.extend_from_slice(&buffers.rewards);
-            rollout.dones.extend_from_slice(&buffers.dones);
-            rollout.time_outs.extend_from_slice(&buffers.time_outs);
-            let critic_size = layout.critic_size;
-            for env in 0..count {
-                let source = if buffers.dones[env] == 1 { &buffers.terminal_critic } else { &buffers.critic };
-                rollout.next_critic.extend_from_slice(&source[env * critic_size..(env + 1) * critic_size]);
-            }
-            rollout.actions.extend_from_slice(&actions);
-            rollout.means.extend_from_slice(&output.mean);
-            rollout.reports.extend(self.envs.drain_reports());
-            after_step(&rollout, step + 1);
-        }
-        rollout.last_critic = self.envs.buffers().critic.clone();
-        Ok(rollout)
-    }
-}
-
-impl RolloutWorker {
-    /// Stage 2: the frozen nominal acts with its mean, the residual policy samples its correction.
-    pub fn collect_residual(&mut self, policy: &ResidualPolicy, steps: usize, deterministic: bool) -> Result<Rollout> {
-        self.collect_residual_streaming(policy, steps, deterministic, &mut |_, _| {})
-    }
-
-    /// [`Self::collect_residual`] with an `after_step(rollout, steps_done)` call after each step.
-    pub fn collect_residual_streaming(
-        &mut self,
-        policy: &ResidualPolicy,
-        steps: usize,
-        deterministic: bool,
-        after_step: &mut dyn FnMut(&Rollout, usize),
-    ) -> Result<Rollout> {
-        let count = self.envs.num_envs();
-        let layout = self.envs.layout().clone();
-        let (critic_latent, _) = layout.critic_block("latent").expect("the residual critic has a latent block");
-        let mut rollout = Rollout { steps, envs: count, std: policy.std.clone(), ..Rollout::default() };
         let critic_size = layout.critic_size;
-        let fill_critic = |critic: &[f32], latent: &[f32]| -> Vec<f32> {
-            let mut filled = critic.to_vec();
-            for (row, z) in filled.chunks_exact_mut(critic_size).zip(latent.chunks_exact(16)) {
-                row[critic_latent..critic_latent + 16].copy_from_slice(z);
-            }
-            filled
-        };
+        let history_size = layout.history_size;
+        let critic_latent = layout.critic_block("latent").map(|(offset, _)| offset);
+        let mut rollout = Rollout { steps, envs: count, std: policy.std().to_vec(), ..Rollout::default() };
+        rollout.histories.reserve(steps * count * layout.actor_size.max(history_size));
+        rollout.critic.reserve(steps * count * critic_size);
         for step in 0..steps {
             let buffers = self.envs.buffers();
-            let output = policy.forward(&buffers.histories, &buffers.residual, count);
-            rollout.histories.extend_from_slice(&output.inputs);
-            rollout.critic.extend(fill_critic(&buffers.critic, &output.latent));
-            let actions = self.sample(&output.mean, &policy.std, deterministic, &mut rollout.log_probs);
-            let buffers = self.envs.step(&output.nominal, Some(&actions))?;
+            let acted = policy.act(&buffers.histories, &buffers.residual, count);
+            match &acted.inputs {
+                Some(inputs) => rollout.histories.extend_from_slice(inputs),
+                None => rollout.histories.extend_from_slice(&buffers.histories),
+            }
+            let start = rollout.critic.len();
+            rollout.critic.extend_from_slice(&buffers.critic);
+            if let (Some(latent), Some(offset)) = (&acted.latent, critic_latent) {
+                fill_latent(&mut rollout.critic[start..], critic_size, offset, latent);
+            }
+            let actions = self.sample(&acted.mean, policy.std(), deterministic, &mut rollout.log_probs);
+            let buffers = match &acted.nominal {
+                Some(nominal) => self.envs.step(nominal, Some(&actions))?,
+                None => self.envs.step(&actions, None)?,
+            };
             rollout.rewards.extend_from_slice(&buffers.rewards);
             rollout.dones.extend_from_slice(&buffers.dones);
             rollout.time_outs.extend_from_slice(&buffers.time_outs);
-            // Next critic inputs get the latent of the next histories; where the episode ended, the
-            // terminal critic input gets the latent of the history it ended with (the new episode's
-            // history only starts the next step).
-            let history_size = layout.history_size;
-            let mut next = Vec::with_capacity(count * critic_size);
-            let mut next_histories = Vec::with_capacity(count * history_size);
+            let start = rollout.next_critic.len();
+            let mut next_histories = Vec::new();
             for env in 0..count {
                 let ended = buffers.dones[env] == 1;
                 let critic = if ended { &buffers.terminal_critic } else { &buffers.critic };
-                next.extend_from_slice(&critic[env * critic_size..(env + 1) * critic_size]);
-                let history = if ended { &buffers.terminal_histories } else { &buffers.histories };
-                next_histories.extend_from_slice(&history[env * history_size..(env + 1) * history_size]);
+                rollout.next_critic.extend_from_slice(&critic[env * critic_size..(env + 1) * critic_size]);
+                if critic_latent.is_some() {
+                    let history = if ended { &buffers.terminal_histories } else { &buffers.histories };
+                    next_histories.extend_from_slice(&history[env * history_size..(env + 1) * history_size]);
+                }
             }
-            let next_latent = policy.nominal.encode(&next_histories, count).1;
-            rollout.next_critic.extend(fill_critic(&next, &next_latent));
+            if let (Some(latent), Some(offset)) = (policy.critic_latent(&next_histories, count), critic_latent) {
+                fill_latent(&mut rollout.next_critic[start..], critic_size, offset, &latent);
+            }
             rollout.actions.extend_from_slice(&actions);
-            rollout.means.extend_from_slice(&output.mean);
+            rollout.means.extend_from_slice(&acted.mean);
             rollout.reports.extend(self.envs.drain_reports());
             after_step(&rollout, step + 1);
         }
         let buffers = self.envs.buffers();
-        let latent = policy.nominal.encode(&buffers.histories, count).1;
-        rollout.last_critic = fill_critic(&buffers.critic, &latent);
+        rollout.last_critic = buffers.critic.clone();
+        if let (Some(latent), Some(offset)) = (policy.critic_latent(&buffers.histories, count), critic_latent) {
+            fill_latent(&mut rollout.last_critic, critic_size, offset, &latent);
+        }
         Ok(rollout)
     }
 }

@@ -132,8 +132,8 @@ fn eval_walk(args: &WalkArgs) -> anyhow::Result<()> {
     if args.check.robots == 0 {
         bail!("--robots must be at least 1");
     }
-    let (loaded, trained) = thermoloco_learner::eval::load_trained(&args.policy)?;
-    let check = thermoloco_learner::eval::WalkCheck {
+    let (loaded, trained) = thermoloco_eval::load_trained(&args.policy)?;
+    let check = thermoloco_eval::walk::WalkCheck {
         robots: args.check.robots,
         speed: args.check.speed,
         seed: args.check.seed,
@@ -142,12 +142,8 @@ fn eval_walk(args: &WalkArgs) -> anyhow::Result<()> {
         motor_c: args.motor_c,
         ..Default::default()
     };
-    let report = thermoloco_learner::eval::walk(&loaded, &trained, &check)?;
-    let text = serde_json::to_string_pretty(&report)?;
-    println!("{text}");
-    if let Some(path) = &args.json {
-        std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))?;
-    }
+    let report = thermoloco_eval::walk::walk(&loaded, &trained, &check)?;
+    crate::write_report(&report, args.json.as_deref())?;
     Ok(())
 }
 
@@ -163,8 +159,8 @@ fn eval_sweep(
     if robots == 0 || stride == 0 {
         bail!("--robots and --stride must be at least 1");
     }
-    let check = thermoloco_learner::eval::WalkCheck { robots, speed, seed, ..Default::default() };
-    let rows = thermoloco_learner::eval::sweep(run_dir, &check, all, stride, |row| {
+    let check = thermoloco_eval::walk::WalkCheck { robots, speed, seed, ..Default::default() };
+    let rows = thermoloco_eval::walk::sweep(run_dir, &check, all, stride, |row| {
         println!(
             "iteration {:>6} | {:>9} samples | {:>7.0} s | speed error {:.3} m/s | mean speed {:.3} m/s | terminations {} | upright {:.3} | {}",
             row.iteration,
@@ -212,8 +208,8 @@ fn eval_long_horizon(args: &LongHorizonArgs) -> anyhow::Result<()> {
         }
     }
     check_motor_c(args.motor_c)?;
-    let (loaded, trained) = thermoloco_learner::eval::load_trained(&args.policy)?;
-    let scenario = thermoloco_learner::long_horizon::LongHorizon {
+    let (loaded, trained) = thermoloco_eval::load_trained(&args.policy)?;
+    let scenario = thermoloco_eval::long_horizon::LongHorizon {
         robots: args.robots,
         duration_s: args.duration_s,
         command_interval_s: args.command_interval_s,
@@ -223,7 +219,7 @@ fn eval_long_horizon(args: &LongHorizonArgs) -> anyhow::Result<()> {
         max_ang_vel_yaw: args.max_yaw,
         seed: args.seed,
     };
-    let report = thermoloco_learner::long_horizon::run(&loaded, &trained, &scenario, |seconds| {
+    let report = thermoloco_eval::long_horizon::run(&loaded, &trained, &scenario, |seconds| {
         if (seconds.round() as u32) % 60 == 0 {
             eprintln!("walked {seconds:.0} s of {:.0}", args.duration_s);
         }

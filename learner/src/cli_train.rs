@@ -10,20 +10,23 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use rand::Rng;
 use thermoloco_actor::client::{self, ActorOptions};
-use thermoloco_learner::pipeline::{self, Rollouts, StageKind};
-use thermoloco_learner::remote::service::{self, ServerTls};
-use thermoloco_learner::remote::HubSlot;
-use thermoloco_learner::{telemetry, IterationLog, Runner, TrainConfig};
+use thermoloco_core::TrainConfig;
+use thermoloco_service::server::{self, ServerTls};
+use thermoloco_service::HubSlot;
+use thermoloco_train::metrics::print::print_progress;
+use thermoloco_train::metrics::{prometheus, IterationLog};
+use thermoloco_train::pipeline::{self, Rollouts, StageKind};
+use thermoloco_train::Runner;
 
-use crate::{load_config, print_progress, TrainArgs};
+use crate::{load_config, StageArg, TrainArgs};
 
 fn configure(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
-    let mut config = load_config(&args.preset, &args.config)?;
+    let mut config = load_config(args.preset, &args.config)?;
     if let Some(run_dir) = &args.run_dir {
         config.run_dir = run_dir.clone();
     }
-    if let Some(device) = &args.device {
-        config.device = device.clone();
+    if let Some(device) = args.device {
+        config.device = device.name().to_string();
     }
     if let Some(envs) = args.envs {
         config.env.num_envs = envs;
@@ -40,9 +43,8 @@ fn configure(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
 
 fn token(args: &TrainArgs, required: bool) -> anyhow::Result<String> {
     if let Some(path) = &args.token_file {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("cannot read --token-file {}", path.display()))?;
-        return Ok(text.trim().to_string());
+        return thermoloco_proto::transport::read_token_file(path)
+            .with_context(|| format!("cannot read --token-file {}", path.display()));
     }
     if let Some(token) = &args.token {
         return Ok(token.clone());
@@ -56,13 +58,12 @@ fn token(args: &TrainArgs, required: bool) -> anyhow::Result<String> {
 
 /// The stage (or `None` for the whole pipeline) the arguments ask for.
 fn stage_kind(args: &TrainArgs) -> anyhow::Result<Option<StageKind>> {
-    let kind = match args.stage.as_str() {
-        "all" => return Ok(None),
-        "nominal" => StageKind::Nominal,
-        "residual" => StageKind::Residual,
-        "mtp" if args.mtp_finetune => StageKind::MtpFinetune,
-        "mtp" => StageKind::Mtp,
-        other => bail!("unknown stage `{other}` (nominal, residual, mtp, all)"),
+    let kind = match args.stage {
+        StageArg::All => return Ok(None),
+        StageArg::Nominal => StageKind::Nominal,
+        StageArg::Residual => StageKind::Residual,
+        StageArg::Mtp if args.mtp_finetune => StageKind::MtpFinetune,
+        StageArg::Mtp => StageKind::Mtp,
     };
     if args.mtp_finetune && kind != StageKind::MtpFinetune {
         bail!("--mtp-finetune needs --stage mtp");
@@ -72,14 +73,8 @@ fn stage_kind(args: &TrainArgs) -> anyhow::Result<Option<StageKind>> {
 
 fn run_pipeline(args: &TrainArgs, config: &TrainConfig, rollouts: &Rollouts) -> anyhow::Result<()> {
     std::fs::create_dir_all(&config.run_dir).with_context(|| format!("cannot create {}", config.run_dir.display()))?;
-    let mut progress = |runner: &Runner, log: &IterationLog| {
-        print_progress(runner, log);
-        let hub = match rollouts {
-            Rollouts::Remote(slot) => slot.current().ok(),
-            Rollouts::InProcess => None,
-        };
-        telemetry::record_iteration(runner.config.env.stage.name(), log, hub.as_ref().map(|hub| &hub.metrics));
-    };
+    // The runner has recorded the iteration (Prometheus gauges, then metrics.jsonl) before this.
+    let mut progress = |runner: &Runner, log: &IterationLog| print_progress(runner.config.env.stage.name(), log);
     let Some(kind) = stage_kind(args)? else {
         println!("training the pipeline (nominal, residual, mtp, mtp fine-tuning) in {}", config.run_dir.display());
         pipeline::run_all_with(config, rollouts, &mut progress)?;
@@ -146,7 +141,7 @@ pub fn train(args: TrainArgs, listen: Option<String>, tls: Option<ServerTls>) ->
     let config = configure(&args)?;
     let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     if let Some(address) = args.metrics_listen {
-        let endpoint = runtime.block_on(async { telemetry::serve(address) })?;
+        let endpoint = runtime.block_on(async { prometheus::serve(address) })?;
         runtime.spawn(endpoint);
         println!("metrics on http://{address}/metrics");
     }
@@ -163,7 +158,7 @@ pub fn train(args: TrainArgs, listen: Option<String>, tls: Option<ServerTls>) ->
     let slot = Arc::new(HubSlot::default());
     let (stop, stopped) = tokio::sync::watch::channel(false);
     let mut server_stop = stopped.clone();
-    let server = runtime.spawn(service::serve_with_tls(
+    let server = runtime.spawn(server::serve_with_tls(
         listener,
         slot.clone(),
         token.clone(),

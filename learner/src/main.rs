@@ -1,13 +1,17 @@
-//! `thermoloco`: the user-facing CLI (train, config check).
+//! `thermoloco`: the user-facing CLI. Thin: parse the arguments, then call the library crates
+//! (training in `cli_train`, evaluations in `cli_eval`, JSON reports through `report`).
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
-use thermoloco_learner::{IterationLog, Runner, TrainConfig};
+use thermoloco_core::TrainConfig;
 
 mod cli_eval;
 mod cli_train;
+mod report;
+
+use report::write_report;
 
 /// Thermal-aware quadruped locomotion training.
 #[derive(Parser, Debug)]
@@ -115,50 +119,17 @@ enum BenchCommand {
     },
 }
 
-const RSL_RL_SCRIPT: &str = include_str!("../bench/rsl_rl_ppo.py");
-
-/// Times rsl_rl's update for `envs` envs; returns its samples/s.
-fn rsl_rl_samples_per_s(python: &str, envs: usize, steps_per_env: usize, threads: i32) -> anyhow::Result<f64> {
-    let script = std::env::temp_dir().join(format!("thermoloco-rsl-rl-{}.py", std::process::id()));
-    std::fs::write(&script, RSL_RL_SCRIPT)?;
-    // The torch wheel `make setup` installed lives in the folder above .libtorch (found from the
-    // working directory upwards), unless THERMOLOCO_TORCH_SITE names it.
-    let site = std::env::var_os("THERMOLOCO_TORCH_SITE").map(PathBuf::from).or_else(|| {
-        let start = std::env::current_dir().ok()?;
-        start
-            .ancestors()
-            .map(|dir| dir.join(".libtorch"))
-            .find(|link| link.exists())
-            .and_then(|link| link.canonicalize().ok())
-            .map(|torch| torch.join(".."))
-    });
-    let site = site.context("cannot find the torch wheel: run `make setup` or set THERMOLOCO_TORCH_SITE")?;
-    let output = std::process::Command::new(python)
-        .arg(&script)
-        .args(["--envs", &envs.to_string(), "--steps", &steps_per_env.to_string(), "--threads", &threads.to_string()])
-        .env("PYTHONPATH", site)
-        .output()
-        .context("cannot start python for the rsl_rl side")?;
-    if !output.status.success() {
-        bail!("rsl_rl benchmark failed: {}", String::from_utf8_lossy(&output.stderr));
-    }
-    let text = String::from_utf8_lossy(&output.stdout);
-    let line = text.lines().last().unwrap_or_default();
-    let value: serde_json::Value = serde_json::from_str(line).context("rsl_rl benchmark printed no JSON")?;
-    value["samples_per_s"].as_f64().context("no samples_per_s from rsl_rl")
-}
-
 #[derive(clap::Args, Debug)]
 pub(crate) struct TrainArgs {
-    /// Preset: laptop, flat, legged_gym_flat, paper or smoke.
-    #[arg(long, default_value = "laptop")]
-    preset: String,
+    /// Preset (replaced by --config).
+    #[arg(long, value_enum, default_value_t = Preset::Laptop)]
+    preset: Preset,
     /// TOML config (replaces the preset).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Stage to train: nominal, residual (needs --nominal), mtp, or all (the whole pipeline in RUN_DIR/<stage>/).
-    #[arg(long, default_value = "nominal")]
-    stage: String,
+    #[arg(long, value_enum, default_value_t = StageArg::Nominal)]
+    stage: StageArg,
     /// Residual stage: the nominal checkpoint folder to freeze, or `nlp` (the shipped terrain nominal).
     #[arg(long)]
     nominal: Option<PathBuf>,
@@ -177,9 +148,9 @@ pub(crate) struct TrainArgs {
     /// Start fresh even if the run folder holds checkpoints.
     #[arg(long)]
     fresh: bool,
-    /// Device: cpu or cuda.
-    #[arg(long)]
-    device: Option<String>,
+    /// Device (overrides the config's).
+    #[arg(long, value_enum)]
+    device: Option<DeviceArg>,
     /// Number of envs (overrides the preset).
     #[arg(long)]
     envs: Option<usize>,
@@ -205,68 +176,103 @@ pub(crate) struct TrainArgs {
     metrics_listen: Option<std::net::SocketAddr>,
 }
 
+/// The presets of `TrainConfig::preset`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Preset {
+    /// This 2-core machine: 512 envs on the terrain grid.
+    Laptop,
+    /// The paper's recipe on flat ground.
+    Flat,
+    /// legged_gym's flat recipe, beside the MuJoCo + rsl_rl peer.
+    #[value(name = "legged_gym_flat")]
+    LeggedGymFlat,
+    /// The paper's sizes.
+    Paper,
+    /// A few envs and steps, for tests.
+    Smoke,
+}
+
+impl Preset {
+    /// The preset's name in `TrainConfig::preset`.
+    fn name(self) -> &'static str {
+        match self {
+            Preset::Laptop => "laptop",
+            Preset::Flat => "flat",
+            Preset::LeggedGymFlat => "legged_gym_flat",
+            Preset::Paper => "paper",
+            Preset::Smoke => "smoke",
+        }
+    }
+}
+
+/// What `--stage` trains.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum StageArg {
+    /// Stage 1, the nominal policy.
+    Nominal,
+    /// Stage 2, the residual on a frozen nominal (needs --nominal).
+    Residual,
+    /// The MTP baseline (with --mtp-finetune: its fine-tuning).
+    Mtp,
+    /// The whole pipeline in RUN_DIR/<stage>/.
+    All,
+}
+
+/// What `--device` runs the networks on.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum DeviceArg {
+    /// The CPU.
+    Cpu,
+    /// The first CUDA device (a build with `--features cuda`).
+    Cuda,
+}
+
+impl DeviceArg {
+    /// The name in the config's `device` field.
+    fn name(self) -> &'static str {
+        match self {
+            DeviceArg::Cpu => "cpu",
+            DeviceArg::Cuda => "cuda",
+        }
+    }
+}
+
 #[derive(Subcommand, Debug)]
 enum ConfigCommand {
     /// Validate a preset or file and print the samples, iterations and memory it needs.
     Check {
-        /// Preset name.
-        #[arg(long, default_value = "laptop")]
-        preset: String,
+        /// Preset.
+        #[arg(long, value_enum, default_value_t = Preset::Laptop)]
+        preset: Preset,
         /// TOML config (replaces the preset).
         #[arg(long)]
         config: Option<PathBuf>,
     },
     /// Print a preset or file as a complete TOML config, a starting point for `--config FILE`.
     Show {
-        /// Preset name.
-        #[arg(long, default_value = "laptop")]
-        preset: String,
+        /// Preset.
+        #[arg(long, value_enum, default_value_t = Preset::Laptop)]
+        preset: Preset,
         /// TOML config (replaces the preset).
         #[arg(long)]
         config: Option<PathBuf>,
     },
 }
 
-pub(crate) fn load_config(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<TrainConfig> {
+pub(crate) fn load_config(preset: Preset, path: &Option<PathBuf>) -> anyhow::Result<TrainConfig> {
     match path {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
             Ok(TrainConfig::from_toml_str(&text).with_context(|| format!("in {}", path.display()))?)
         }
-        None => Ok(TrainConfig::preset(preset)?),
+        None => Ok(TrainConfig::preset(preset.name())?),
     }
 }
 
-/// Prints one iteration's line (the runner has already appended it to RUN_DIR/metrics.jsonl).
-pub(crate) fn print_progress(runner: &Runner, log: &IterationLog) {
-    let frac = log.track_lin_frac.map_or("-".to_string(), |value| format!("{value:.3}"));
-    println!(
-        "{} it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | std {:.2} | lr {:.2e}",
-        runner.config.env.stage.name(), log.iteration, log.samples, log.wall_time_s, log.samples_per_s, log.collect_s, log.learn_s,
-        log.mean_reward, log.episodes, frac, log.mean_terrain_level, log.lin_vel_x, log.action_std, log.update.learning_rate
-    );
-    if let Some(thermal) = &log.thermal {
-        let rms = |value: Option<f32>| value.map_or("-".to_string(), |value| format!("{value:.3}"));
-        let [cold, warm, hot] = thermal.residual_rms_by_hottest;
-        println!(
-            "    hottest motor {:.1} C mean | over 60 C {:.1} % of samples | residual rms <50 C {} | 50-60 C {} | >60 C {}",
-            thermal.mean_hottest_c,
-            100.0 * thermal.over_limit_fraction,
-            rms(cold),
-            rms(warm),
-            rms(hot)
-        );
-    }
-}
-
-fn config_check(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<()> {
+fn config_check(preset: Preset, path: &Option<PathBuf>) -> anyhow::Result<()> {
     let config = load_config(preset, path)?;
     config.validate()?;
-    let layout = config.env.layout();
-    let per_sample = 4 * (layout.history_size + 2 * layout.critic_size + 2 * 12 + 6);
-    let rollout_bytes = config.samples_per_iteration() as usize * per_sample;
-    // 15 KB per env world (BENCHMARKS.md) plus the shared terrain grid.
-    let env_bytes = config.env.num_envs * 15_000 + 12_000_000;
+    let memory = config.memory_estimate();
     println!("config is valid");
     println!("samples per iteration: {}", config.samples_per_iteration());
     for stage in [thermoloco_envs::Stage::Nominal, thermoloco_envs::Stage::Residual, thermoloco_envs::Stage::Mtp] {
@@ -283,7 +289,11 @@ fn config_check(preset: &str, path: &Option<PathBuf>) -> anyhow::Result<()> {
             staged.stage_iterations()
         );
     }
-    println!("memory: rollout storage {:.1} MB, envs {:.1} MB", rollout_bytes as f64 / 1e6, env_bytes as f64 / 1e6);
+    println!(
+        "memory: rollout storage {:.1} MB, envs {:.1} MB",
+        memory.rollout_bytes as f64 / 1e6,
+        memory.env_bytes as f64 / 1e6
+    );
     Ok(())
 }
 
@@ -300,7 +310,7 @@ fn bench_ppo(
     tch::set_num_threads(threads);
     let mut config = TrainConfig::laptop();
     config.ppo.steps_per_env = steps_per_env;
-    let (rows, peak) = thermoloco_learner::bench::run(&config, envs);
+    let (rows, peak) = thermoloco_train::bench::run(&config, envs);
     let mut report_rows = Vec::new();
     for (row, envs) in rows.iter().zip(envs) {
         println!(
@@ -313,7 +323,7 @@ fn bench_ppo(
         );
         let mut value = serde_json::to_value(row)?;
         if let Some(python) = rsl_rl_python {
-            let reference = rsl_rl_samples_per_s(python, *envs, steps_per_env, threads)?;
+            let reference = thermoloco_train::bench::rsl_rl::samples_per_s(python, *envs, steps_per_env, threads)?;
             println!("           rsl_rl: {reference:>8.0} samples/s -> ratio {:.3}", row.samples_per_s / reference);
             value["rsl_rl_samples_per_s"] = serde_json::json!(reference);
             value["ratio_vs_rsl_rl"] = serde_json::json!(row.samples_per_s / reference);
@@ -321,10 +331,7 @@ fn bench_ppo(
         report_rows.push(value);
     }
     let report = serde_json::json!({ "threads": threads, "sgemm_peak_gflops": peak, "rows": report_rows });
-    let text = serde_json::to_string_pretty(&report)?;
-    std::fs::write(json, &text).with_context(|| format!("cannot write {}", json.display()))?;
-    println!("{text}");
-    Ok(())
+    write_report(&report, Some(json))
 }
 
 /// Lets libtorch's CPU allocator back buffers of 2 MB and more with transparent huge pages
@@ -350,25 +357,20 @@ fn main() -> anyhow::Result<()> {
             let tls = cli_train::server_tls(tls_cert.as_deref(), tls_key.as_deref())?;
             cli_train::train(train, Some(listen), tls)
         }
-        Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(&preset, &config),
+        Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(preset, &config),
         Command::Config { command: ConfigCommand::Show { preset, config } } => {
-            print!("{}", load_config(&preset, &config)?.to_toml_string()?);
+            print!("{}", load_config(preset, &config)?.to_toml_string()?);
             Ok(())
         }
         Command::Calibrate { policy, trials, json } => {
-            let (loaded, trained) = thermoloco_learner::eval::load_trained(&policy)?;
-            let report = thermoloco_learner::eval::calibrate(&loaded, &trained, trials.max(1))?;
-            let text = serde_json::to_string_pretty(&report)?;
-            println!("{text}");
-            if let Some(path) = json {
-                std::fs::write(&path, &text).with_context(|| format!("cannot write {}", path.display()))?;
-            }
-            Ok(())
+            let (loaded, trained) = thermoloco_eval::load_trained(&policy)?;
+            let report = thermoloco_eval::calibrate(&loaded, &trained, trials.max(1))?;
+            write_report(&report, json.as_deref())
         }
         Command::Eval { command } => cli_eval::run(command),
         Command::Export { policy, out } => {
-            let source = thermoloco_learner::checkpoint::load(&policy)?;
-            let path = thermoloco_learner::checkpoint::export_policy(&source, &out)?;
+            let source = thermoloco_core::checkpoint::load(&policy)?;
+            let path = thermoloco_core::checkpoint::export_policy(&source, &out)?;
             println!("wrote {} (iteration {}, {} samples)", path.display(), source.meta.iteration, source.meta.samples);
             Ok(())
         }
@@ -376,13 +378,8 @@ fn main() -> anyhow::Result<()> {
             if actors == 0 || envs == 0 || rounds == 0 {
                 bail!("--actors, --envs and --rounds must be at least 1");
             }
-            let report = thermoloco_learner::remote::bench::run(&TrainConfig::laptop(), actors, envs, rounds)?;
-            let text = serde_json::to_string_pretty(&report)?;
-            println!("{text}");
-            if let Some(path) = json {
-                std::fs::write(&path, &text).with_context(|| format!("cannot write {}", path.display()))?;
-            }
-            Ok(())
+            let report = thermoloco_service::bench::run(&TrainConfig::laptop(), actors, envs, rounds)?;
+            write_report(&report, json.as_deref())
         }
         Command::Bench {
             command: BenchCommand::Ppo { json, envs, steps_per_env, threads, compare_rsl_rl, python },

@@ -6,8 +6,9 @@ use std::path::PathBuf;
 use tch::nn::Module;
 use tch::{Device, Kind, Tensor};
 use thermoloco_actor::NominalPolicy;
-use thermoloco_learner::networks::NominalNetworks;
-use thermoloco_learner::{checkpoint, pipeline, Runner, TrainConfig};
+use thermoloco_core::checkpoint;
+use thermoloco_train::networks::NominalNetworks;
+use thermoloco_train::{pipeline, Runner, TrainConfig};
 
 fn scratch(name: &str) -> PathBuf {
     let path = std::env::temp_dir().join(format!("thermoloco-test-{name}-{}", std::process::id()));
@@ -128,7 +129,7 @@ fn a_run_initialised_from_an_exported_policy_keeps_its_actor_and_learning_rate()
 #[test]
 fn residual_stage_starts_from_the_nominal_behaviour_and_matches_tch() {
     use thermoloco_actor::ResidualPolicy;
-    use thermoloco_learner::runner::StageNetworks;
+    use thermoloco_train::runner::StageNetworks;
     let nominal_dir = scratch("nominal-for-residual");
     let mut nominal = Runner::new(smoke(nominal_dir.clone()), None).unwrap();
     nominal.learn(1, |_| {}).unwrap();
@@ -167,8 +168,9 @@ fn residual_stage_starts_from_the_nominal_behaviour_and_matches_tch() {
 #[test]
 fn calibration_drives_a_residual_checkpoint_on_its_frozen_nominal() {
     use thermoloco_envs::calibration::{self, CalibrationScenario};
-    use thermoloco_learner::eval::{load_trained, PolicyDriver, TrainedPolicy};
-    use thermoloco_learner::runner::StageNetworks;
+    use thermoloco_actor::ActingPolicy;
+    use thermoloco_eval::{load_trained, PolicyDriver};
+    use thermoloco_train::runner::StageNetworks;
     // Noise-free observations (the walking check reads the trained config's), so that the runs below
     // can be compared exactly: stage 2's extra observation noise would shift the envs' noise streams.
     let quiet = |run_dir: PathBuf| {
@@ -201,7 +203,7 @@ fn calibration_drives_a_residual_checkpoint_on_its_frozen_nominal() {
         let (policy, trained) = load_trained(path).unwrap();
         let report =
             calibration::run_with(&scenario, &mut PolicyDriver { policy: &policy, trained: &trained }).unwrap();
-        (matches!(policy, TrainedPolicy::Residual(_)), report.final_temperatures_c)
+        (matches!(policy, ActingPolicy::Residual(_)), report.final_temperatures_c)
     };
     let (nominal_is_residual, nominal_heat) = heat(&nominal_path);
     let fresh_path = residual_checkpoint("residual-fresh", false);
@@ -210,10 +212,10 @@ fn calibration_drives_a_residual_checkpoint_on_its_frozen_nominal() {
     // A fresh residual (output layer at zero) adds nothing: the walk heats exactly as the nominal's.
     assert_eq!(fresh_heat, nominal_heat);
     // The walking check drives it the same way: a fresh residual walks exactly as its nominal.
-    let check = thermoloco_learner::eval::WalkCheck { robots: 2, duration_s: 3.0, ..Default::default() };
+    let check = thermoloco_eval::WalkCheck { robots: 2, duration_s: 3.0, ..Default::default() };
     let walk = |path: &std::path::Path| {
         let (policy, trained) = load_trained(path).unwrap();
-        let report = thermoloco_learner::eval::walk(&policy, &trained, &check).unwrap();
+        let report = thermoloco_eval::walk(&policy, &trained, &check).unwrap();
         (report.mean_speed_error, report.mean_speed, report.upright_fraction)
     };
     assert_eq!(walk(&fresh_path), walk(&nominal_path));
@@ -233,9 +235,9 @@ fn the_walking_check_fails_an_untrained_policy() {
     let mut runner = Runner::new(smoke(run_dir.clone()), None).unwrap();
     runner.learn(1, |_| {}).unwrap();
     let (policy, trained) =
-        thermoloco_learner::eval::load_trained(&checkpoint::folder(&run_dir).join("iter_0000001")).unwrap();
-    let check = thermoloco_learner::eval::WalkCheck { robots: 4, duration_s: 4.0, ..Default::default() };
-    let report = thermoloco_learner::eval::walk(&policy, &trained, &check).unwrap();
+        thermoloco_eval::load_trained(&checkpoint::folder(&run_dir).join("iter_0000001")).unwrap();
+    let check = thermoloco_eval::WalkCheck { robots: 4, duration_s: 4.0, ..Default::default() };
+    let report = thermoloco_eval::walk(&policy, &trained, &check).unwrap();
     assert!(report.mean_speed_error.is_finite() && (0.0..=1.0).contains(&report.upright_fraction));
     // A policy that has not learned to walk cannot hold 0.5 m/s.
     assert!(!report.passed, "{report:?}");
@@ -247,7 +249,7 @@ fn the_walking_check_fails_an_untrained_policy() {
 fn the_pipeline_runs_every_stage_and_resumes_where_it_stopped() {
     let run_dir = scratch("pipeline");
     let config = smoke(run_dir.clone());
-    thermoloco_learner::pipeline::run_all(&config, |_, _| {}).unwrap();
+    thermoloco_train::pipeline::run_all(&config, |_, _| {}).unwrap();
     let final_iteration = |stage: &str| checkpoint::latest(&run_dir.join(stage)).map(|found| found.meta.iteration);
     assert_eq!(final_iteration("nominal"), Some(6));
     assert_eq!(final_iteration("residual"), Some(6));
@@ -263,7 +265,7 @@ fn the_pipeline_runs_every_stage_and_resumes_where_it_stopped() {
     assert!(finetune.meta.config.env.thermal.reward_in_mtp);
     // A second call finds every stage done and trains nothing more.
     let mut iterations = 0;
-    thermoloco_learner::pipeline::run_all(&config, |_, _| iterations += 1).unwrap();
+    thermoloco_train::pipeline::run_all(&config, |_, _| iterations += 1).unwrap();
     assert_eq!(iterations, 0);
     let _ = std::fs::remove_dir_all(run_dir);
 }
@@ -304,7 +306,7 @@ fn recorded_actor_inputs_reproduce_the_means_the_actor_acted_with() {
     // first step and biases every update.
     let mut runner = Runner::new(smoke(scratch("recorded-inputs")), None).unwrap();
     let steps = 60;
-    let (rollout, _) = runner.source.collect(&runner.networks, steps, 0, &runner.curriculum).unwrap();
+    let (rollout, _) = runner.source.collect(&runner.networks.policy_weights(0), steps, &runner.curriculum).unwrap();
     let networks: &NominalNetworks = runner.networks.nominal().unwrap();
     let count = (rollout.steps * rollout.envs) as i64;
     let histories = Tensor::from_slice(&rollout.histories).view([count, -1]);
@@ -319,8 +321,8 @@ fn recorded_actor_inputs_reproduce_the_means_the_actor_acted_with() {
 
 #[test]
 fn the_long_horizon_walk_times_the_first_overheat_of_each_robot() {
-    use thermoloco_learner::long_horizon::{self, LongHorizon};
-    let (policy, trained) = thermoloco_learner::eval::load_trained(std::path::Path::new("default")).unwrap();
+    use thermoloco_eval::long_horizon::{self, LongHorizon};
+    let (policy, trained) = thermoloco_eval::load_trained(std::path::Path::new("default")).unwrap();
     let walk = |motor_c: f32| {
         let scenario = LongHorizon { robots: 4, duration_s: 10.0, motor_c, ..LongHorizon::default() };
         long_horizon::run(&policy, &trained, &scenario, |_| {}).unwrap()

@@ -7,9 +7,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use thermoloco_actor::client::{self, ActorOptions};
-use thermoloco_learner::checkpoint;
-use thermoloco_learner::pipeline::{self, Rollouts};
-use thermoloco_learner::remote::{service, HubSlot};
+use thermoloco_core::checkpoint;
+use thermoloco_service::{server as service, HubSlot};
+use thermoloco_train::pipeline::{self, Rollouts};
 
 mod common;
 use common::smoke;

@@ -11,20 +11,21 @@ use rand_chacha::ChaCha8Rng;
 use thermoloco_actor::client::{self, ActorOptions};
 use thermoloco_actor::policy::gaussian_log_prob;
 use thermoloco_actor::wire::{self, ChunkHeader};
-use thermoloco_actor::{NominalPolicy, RolloutWorker};
+use thermoloco_actor::{ActingPolicy, RolloutWorker};
 use thermoloco_envs::{EnvConfig, VecEnv};
-use thermoloco_learner::remote::assemble::{self, Part};
-use thermoloco_learner::remote::chunk::{self, ChunkData, ChunkShape};
-use thermoloco_learner::remote::{service, Hub, HubSlot};
-use thermoloco_learner::{Runner, TrainConfig};
+use thermoloco_service::assemble::{self, Part};
+use thermoloco_service::chunk::{self, ChunkData, ChunkShape};
+use thermoloco_service::{server as service, Hub, HubSlot, RemoteSource};
+use thermoloco_train::{Runner, TrainConfig};
 use thermoloco_proto::v1::learner_client::LearnerClient;
 use thermoloco_proto::v1::{HeartbeatRequest, RegisterRequest, RolloutChunk};
 
 mod common;
 use common::smoke;
 
-fn policy_of(config: &TrainConfig) -> NominalPolicy {
-    Runner::new(config.clone(), None).unwrap().export_policy().unwrap()
+fn policy_of(config: &TrainConfig) -> ActingPolicy {
+    let policy = Runner::new(config.clone(), None).unwrap().export_policy().unwrap();
+    ActingPolicy::Nominal { policy, stage: config.env.stage }
 }
 
 #[test]
@@ -52,7 +53,7 @@ fn learner_rebuilds_the_actors_observations_and_log_probs() {
         let mut chunks = Vec::new();
         let mut sent_before_the_end = 0;
         let rollout = worker
-            .collect_streaming(&policy, steps, false, &mut |rollout, steps_done| {
+            .collect(&policy, steps, false, &mut |rollout, steps_done| {
                 chunks.extend(streamer.ready(rollout, steps_done));
                 if steps_done < steps {
                     sent_before_the_end = chunks.len();
@@ -82,10 +83,10 @@ fn learner_rebuilds_the_actors_observations_and_log_probs() {
         assert!(rebuilt.reports.iter().all(|report| (10..16).contains(&report.env_id)), "reports carry global env ids");
         // The learner's own forward pass on the rebuilt histories gives the actor's log-probabilities.
         let count = steps * 6;
-        let output = policy.forward(&rebuilt.histories, count);
+        let output = policy.act(&rebuilt.histories, &[], count);
         for row in 0..count {
             let actions = &rebuilt.actions[row * 12..(row + 1) * 12];
-            let log_prob = gaussian_log_prob(actions, &output.mean[row * 12..(row + 1) * 12], &policy.std);
+            let log_prob = gaussian_log_prob(actions, &output.mean[row * 12..(row + 1) * 12], policy.std());
             assert!(
                 (log_prob - rebuilt.log_probs[row]).abs() < 1e-4,
                 "row {row}: {log_prob} vs {}",
@@ -126,7 +127,7 @@ fn valid_chunks(config: &TrainConfig, session: u64, env_ids: &[u32], env_config_
     let env_config: EnvConfig = serde_json::from_str(env_config_json).unwrap();
     let layout = env_config.layout();
     let mut worker = RolloutWorker::new(VecEnv::new(env_config, 1).unwrap(), 1);
-    let rollout = worker.collect(&policy_of(config), config.ppo.steps_per_env, false).unwrap();
+    let rollout = worker.collect(&policy_of(config), config.ppo.steps_per_env, false, &mut |_, _| {}).unwrap();
     let header = ChunkHeader { session, policy_version: 0, send_histories: true, env_ids: env_ids.to_vec() };
     wire::encode(&rollout, &layout, &header, config.remote.max_message_bytes)
 }
@@ -277,7 +278,7 @@ fn training_runs_through_the_real_service_with_an_actor() {
         tls: None,
     };
     let actor = server.runtime.spawn(client::run(options, stopped));
-    let mut runner = Runner::with_hub(config.clone(), None, server.hub.clone()).unwrap();
+    let mut runner = Runner::with_source(config.clone(), None, Box::new(RemoteSource { hub: server.hub.clone() })).unwrap();
     for _ in 0..3 {
         let log = runner.iterate().unwrap();
         assert_eq!(log.gather.actors, 1);

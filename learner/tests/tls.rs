@@ -6,9 +6,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use thermoloco_actor::client::{self, ActorOptions, ClientTls};
-use thermoloco_learner::remote::service::{self, ServerTls};
-use thermoloco_learner::remote::{Hub, HubSlot};
-use thermoloco_learner::Runner;
+use thermoloco_service::server::{self as service, ServerTls};
+use thermoloco_service::{Hub, HubSlot, RemoteSource};
+use thermoloco_train::Runner;
 use thermoloco_proto::v1::RegisterRequest;
 
 mod common;
@@ -78,7 +78,7 @@ fn tls_serves_trusting_actors_and_refuses_everyone_else() {
         tls: Some(trusted),
     };
     let actor = runtime.spawn(client::run(options, stopped));
-    let mut runner = Runner::with_hub(config.clone(), None, hub).unwrap();
+    let mut runner = Runner::with_source(config.clone(), None, Box::new(RemoteSource { hub: hub.clone() })).unwrap();
     for _ in 0..2 {
         assert_eq!(runner.iterate().unwrap().gather.actors, 1, "the actor's rollouts arrive over TLS");
     }

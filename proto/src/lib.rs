@@ -3,6 +3,8 @@
 
 #![allow(clippy::derive_partial_eq_without_eq)]
 
+pub mod transport;
+
 /// Generated messages, client and server of package `thermoloco.v1`.
 pub mod v1 {
     tonic::include_proto!("thermoloco.v1");

@@ -1,6 +1,6 @@
 //! Helpers shared by the learner's integration tests.
 
-use thermoloco_learner::TrainConfig;
+use thermoloco_train::TrainConfig;
 
 /// The smoke preset on one thread, in a fresh scratch run folder named after `name`.
 pub fn smoke(name: &str) -> TrainConfig {

@@ -1,0 +1,348 @@
+//! Training configuration: env, networks, PPO, estimator, curricula, stage budgets, checkpoints.
+//! Presets: `laptop` (this 2-core machine), `paper` (the paper's sizes), `smoke` (tests).
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+use thermoloco_envs::terrain::TerrainKind;
+use thermoloco_envs::{EnvConfig, Stage};
+
+use crate::error::{invalid, CoreError, Result};
+
+mod sections;
+
+pub use sections::{
+    BudgetConfig, CurriculumConfig, HimConfig, NetworkConfig, PpoConfig, RemoteConfig, ResidualConfig,
+};
+
+/// Memory a run needs besides the networks (`thermoloco config check`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MemoryEstimate {
+    /// One iteration's rollout storage, bytes.
+    pub rollout_bytes: usize,
+    /// The envs' worlds and the shared terrain grid, bytes.
+    pub env_bytes: usize,
+}
+
+/// Everything a training run needs.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Master seed.
+    pub seed: u64,
+    /// Threads for env stepping (0: all cores).
+    pub threads: usize,
+    /// Run folder (checkpoints, logs).
+    pub run_dir: PathBuf,
+    /// Checkpoint every this many iterations.
+    pub checkpoint_every: usize,
+    /// Checkpoints kept.
+    pub keep_checkpoints: usize,
+    /// `cpu` or `cuda`.
+    pub device: String,
+    /// The environments.
+    pub env: EnvConfig,
+    /// Networks.
+    pub networks: NetworkConfig,
+    /// PPO.
+    pub ppo: PpoConfig,
+    /// HIM estimator.
+    pub him: HimConfig,
+    /// Curricula.
+    pub curriculum: CurriculumConfig,
+    /// Stage budgets.
+    pub budget: BudgetConfig,
+    /// Residual stage settings.
+    pub residual: ResidualConfig,
+    /// The actor protocol (straggler rule, heartbeats, caps).
+    pub remote: RemoteConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self::laptop()
+    }
+}
+
+impl TrainConfig {
+    /// Fits this 2-core machine: 512 envs on the terrain grid, HIMLoco's 100 steps per env.
+    /// Measured (BENCHMARKS.md, session 3): with legged_gym's 24 steps, 512 envs give PPO minibatches
+    /// of 3,072 samples, one Adam step moves the KL past twice its target, and the adaptive rate sits at
+    /// 1e-5; with 100 the paper's recipe on flat ground first walked at 36.9 min instead of not in 60.
+    pub fn laptop() -> Self {
+        let mut env = EnvConfig { num_envs: 512, ..EnvConfig::default() };
+        env.terrain.kind = TerrainKind::Grid;
+        // rsl_rl's init_at_random_ep_len (legged_gym and HIMLoco train with it).
+        env.randomization.random_initial_episode_step = true;
+        Self {
+            seed: 1,
+            threads: 0,
+            run_dir: PathBuf::from("runs/laptop"),
+            checkpoint_every: 10,
+            keep_checkpoints: 5,
+            device: "cpu".into(),
+            env,
+            networks: NetworkConfig::default(),
+            ppo: PpoConfig { steps_per_env: 100, ..PpoConfig::default() },
+            him: HimConfig::default(),
+            curriculum: CurriculumConfig::default(),
+            budget: BudgetConfig::default(),
+            residual: ResidualConfig::default(),
+            remote: RemoteConfig::default(),
+        }
+    }
+
+    /// The paper's sizes: 4096 envs for the nominal stage, 6000 iterations.
+    pub fn paper() -> Self {
+        let mut config = Self::laptop();
+        config.run_dir = PathBuf::from("runs/paper");
+        config.env.num_envs = 4096;
+        config.budget.nominal_samples = 6000 * 4096 * config.ppo.steps_per_env as u64;
+        config.budget.mtp_samples = config.budget.nominal_samples;
+        config.budget.mtp_finetune_samples = 1000 * 4096 * config.ppo.steps_per_env as u64;
+        config.residual.num_envs = Some(16384);
+        config.budget.residual_samples = 3000 * 16384 * config.ppo.steps_per_env as u64;
+        config
+    }
+
+    /// The paper's recipe on flat ground (issue 5's second run): nominal stage with the HIM estimator,
+    /// Kp 40 / Kd 1, Table I rewards, the paper's randomisation, commands vx in [-1, 1], vy in
+    /// [-0.5, 0.5], yaw rate in [-1, 1], no terrain curriculum; 100 steps per env (the laptop's).
+    pub fn flat() -> Self {
+        let mut config = Self::laptop();
+        config.run_dir = PathBuf::from("runs/flat");
+        config.env.terrain.kind = TerrainKind::Flat;
+        config.env.commands.lin_vel_y = [-0.5, 0.5];
+        config.env.commands.ang_vel_yaw = [-1.0, 1.0];
+        config.curriculum.terrain = false;
+        config.checkpoint_every = 5;
+        config
+    }
+
+    /// legged_gym's A1 flat recipe as the MuJoCo + rsl_rl peer runs it (issue 5's like-for-like run):
+    /// base velocity observed (48-value frame, no estimator), the critic on the same frame, Kp 20 /
+    /// Kd 0.5, legged_gym's flat rewards with the total clipped at zero, friction and pushes only,
+    /// commands U[-1, 1] on all three axes without a curriculum, termination on trunk, hip or thigh
+    /// contact and tilt beyond 60 degrees; legged_gym's 24 steps per env.
+    pub fn legged_gym_flat() -> Self {
+        let mut config = Self::laptop();
+        config.run_dir = PathBuf::from("runs/legged_gym_flat");
+        let env = &mut config.env;
+        env.terrain.kind = TerrainKind::Flat;
+        env.control.kp = 20.0;
+        env.control.kd = 0.5;
+        env.commands.lin_vel_x = [-1.0, 1.0];
+        env.commands.lin_vel_y = [-1.0, 1.0];
+        env.commands.ang_vel_yaw = [-1.0, 1.0];
+        env.observations.base_lin_vel = true;
+        env.observations.privileged_critic = false;
+        env.observations.estimator = false;
+        let randomization = &mut env.randomization;
+        randomization.com_shift_m = 0.0;
+        randomization.added_mass_kg = [0.0, 0.0];
+        randomization.external_force_n = 0.0;
+        env.termination.contact_links = vec!["hip".into(), "thigh".into()];
+        env.termination.max_tilt_rad = 60f32.to_radians();
+        env.rewards = thermoloco_envs::config::RewardConfig {
+            orientation: 0.0,
+            termination: 0.0,
+            base_height: 0.0,
+            foot_clearance: 0.0,
+            smoothness: 0.0,
+            torques: -2e-4,
+            feet_air_time: 1.0,
+            collision: -1.0,
+            dof_pos_limits: -10.0,
+            only_positive: true,
+            ..Default::default()
+        };
+        config.him.enabled = false;
+        config.ppo.steps_per_env = 24;
+        config.curriculum.terrain = false;
+        config.curriculum.commands = false;
+        config.checkpoint_every = 10;
+        config
+    }
+
+    /// A tiny configuration for tests: few envs, small grid, short budget.
+    pub fn smoke() -> Self {
+        let mut config = Self::laptop();
+        config.run_dir = PathBuf::from("runs/smoke");
+        config.env.num_envs = 8;
+        config.env.terrain.num_levels = 3;
+        config.env.terrain.num_columns = 4;
+        config.env.terrain.border_m = 2.0;
+        config.env.terrain.max_initial_level = 2;
+        config.ppo.steps_per_env = 8;
+        config.budget.nominal_samples = 8 * 8 * 6;
+        config.budget.residual_samples = 8 * 8 * 6;
+        config.budget.mtp_samples = 8 * 8 * 6;
+        config.budget.mtp_finetune_samples = 8 * 8 * 3;
+        config.checkpoint_every = 1;
+        config
+    }
+
+    /// A named preset.
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "laptop" => Ok(Self::laptop()),
+            "paper" => Ok(Self::paper()),
+            "flat" => Ok(Self::flat()),
+            "legged_gym_flat" => Ok(Self::legged_gym_flat()),
+            "smoke" => Ok(Self::smoke()),
+            other => Err(invalid(
+                "preset",
+                format!("unknown preset `{other}` (laptop, flat, legged_gym_flat, paper, smoke)"),
+            )),
+        }
+    }
+
+    /// Parses a TOML config (on top of the laptop preset's defaults) and validates it.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let config: Self =
+            toml::from_str(text).map_err(|source| CoreError::Toml { what: "train config".into(), source })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The whole config as TOML, which `from_toml_str` reads back to the same config.
+    pub fn to_toml_string(&self) -> Result<String> {
+        Ok(toml::to_string_pretty(self)?)
+    }
+
+    /// Threads for env stepping and torch: `threads`, or every core when it is 0.
+    pub fn resolved_threads(&self) -> usize {
+        if self.threads > 0 {
+            return self.threads;
+        }
+        std::thread::available_parallelism().map_or(1, |count| count.get())
+    }
+
+    /// Samples per iteration.
+    pub fn samples_per_iteration(&self) -> u64 {
+        (self.env.num_envs * self.ppo.steps_per_env) as u64
+    }
+
+    /// Iterations of the nominal stage implied by its sample budget.
+    pub fn nominal_iterations(&self) -> usize {
+        self.budget.nominal_samples.div_ceil(self.samples_per_iteration()) as usize
+    }
+
+    /// Iterations of the configured stage (`env.stage`) implied by its sample budget.
+    pub fn stage_iterations(&self) -> usize {
+        let samples = match self.env.stage {
+            Stage::Nominal => self.budget.nominal_samples,
+            Stage::Residual => self.budget.residual_samples,
+            Stage::Mtp => self.budget.mtp_samples,
+        };
+        samples.div_ceil(self.samples_per_iteration()) as usize
+    }
+
+    /// Memory the run needs besides the networks: one iteration's rollout storage and the envs.
+    pub fn memory_estimate(&self) -> MemoryEstimate {
+        let layout = self.env.layout();
+        let joints = thermoloco_envs::layout::NUM_JOINTS;
+        let per_sample = 4 * (layout.history_size + 2 * layout.critic_size + 2 * joints + 6);
+        MemoryEstimate {
+            rollout_bytes: self.samples_per_iteration() as usize * per_sample,
+            // 15 KB per env world (measured, BENCHMARKS.md) plus the shared terrain grid.
+            env_bytes: self.env.num_envs * 15_000 + 12_000_000,
+        }
+    }
+
+    /// Checks every field; names the first at fault.
+    pub fn validate(&self) -> Result<()> {
+        self.env.validate()?;
+        if self.env.stage == Stage::Residual
+            && !(self.residual.initial_std.is_finite() && self.residual.initial_std > 0.0)
+        {
+            return Err(invalid("residual.initial_std", "must be positive"));
+        }
+        let ppo = &self.ppo;
+        if ppo.steps_per_env == 0 || ppo.epochs == 0 || ppo.minibatches == 0 {
+            return Err(invalid("ppo.steps_per_env", "steps per env, epochs and minibatches must be at least 1"));
+        }
+        if self.samples_per_iteration() < ppo.minibatches as u64 {
+            return Err(invalid("ppo.minibatches", "more minibatches than samples per iteration"));
+        }
+        for (field, value) in
+            [("ppo.learning_rate", ppo.learning_rate), ("ppo.initial_std", ppo.initial_std), ("ppo.clip", ppo.clip)]
+        {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(invalid(field, format!("must be positive, got {value}")));
+            }
+        }
+        let [floor, ceiling] = ppo.learning_rate_bounds;
+        if !(floor.is_finite() && ceiling.is_finite() && floor > 0.0 && floor <= ceiling) {
+            return Err(invalid(
+                "ppo.learning_rate_bounds",
+                format!("must be 0 < floor <= ceiling, got [{floor}, {ceiling}]"),
+            ));
+        }
+        if !(0.0..=1.0).contains(&ppo.gamma) || !(0.0..=1.0).contains(&ppo.lambda) {
+            return Err(invalid("ppo.gamma", "gamma and lambda must be in [0, 1]"));
+        }
+        if self.networks.actor_hidden.is_empty() || self.networks.critic_hidden.is_empty() {
+            return Err(invalid("networks.actor_hidden", "needs at least one hidden layer"));
+        }
+        if self.him.prototypes == 0 || self.him.sinkhorn_iterations == 0 {
+            return Err(invalid("him.prototypes", "prototypes and Sinkhorn iterations must be at least 1"));
+        }
+        if self.him.enabled && !self.env.observations.estimator {
+            return Err(invalid(
+                "him.enabled",
+                "the actor has no estimator inputs (env.observations.estimator = false)",
+            ));
+        }
+        if self.checkpoint_every == 0 || self.keep_checkpoints == 0 {
+            return Err(invalid("checkpoint_every", "checkpoint interval and count must be at least 1"));
+        }
+        self.remote.validate()?;
+        if self.device != "cpu" && self.device != "cuda" {
+            return Err(invalid("device", format!("`{}` is neither cpu nor cuda", self.device)));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_validate_and_translate_budgets() {
+        for name in ["laptop", "flat", "legged_gym_flat", "paper", "smoke"] {
+            TrainConfig::preset(name).unwrap().validate().unwrap();
+        }
+        let paper = TrainConfig::paper();
+        assert_eq!(paper.nominal_iterations(), 6000);
+        assert_eq!(paper.samples_per_iteration(), 4096 * 100);
+    }
+
+    #[test]
+    fn every_preset_prints_as_toml_that_reads_back_to_itself() {
+        for name in ["laptop", "flat", "legged_gym_flat", "paper", "smoke"] {
+            let preset = TrainConfig::preset(name).unwrap();
+            let text = preset.to_toml_string().unwrap();
+            assert_eq!(TrainConfig::from_toml_str(&text).unwrap(), preset, "{name}:\n{text}");
+        }
+        let mut per_robot = TrainConfig::laptop();
+        per_robot.env.thermal.initial_motor_draw =
+            thermoloco_envs::thermal::InitialMotorDraw::PerRobot { spread_c: 5.0 };
+        let text = per_robot.to_toml_string().unwrap();
+        assert!(text.contains("mode = \"per_robot\""), "{text}");
+        assert_eq!(TrainConfig::from_toml_str(&text).unwrap(), per_robot);
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        let error = TrainConfig::from_toml_str("[ppo]\nlearning_rate = -1.0\n").unwrap_err().to_string();
+        assert!(error.contains("ppo.learning_rate"), "{error}");
+        let error = TrainConfig::from_toml_str("[ppo]\nlearnig_rate = 1.0\n").unwrap_err().to_string();
+        assert!(error.contains("learnig_rate"), "{error}");
+        let error = TrainConfig::from_toml_str("[ppo]\nlearning_rate_bounds = [1e-3, 1e-4]\n").unwrap_err().to_string();
+        assert!(error.contains("ppo.learning_rate_bounds"), "{error}");
+        let error = TrainConfig::from_toml_str("device = \"tpu\"\n").unwrap_err().to_string();
+        assert!(error.contains("device"), "{error}");
+    }
+}

@@ -1,0 +1,72 @@
+//! The policies shipped in the repository (`learner/policies/`), embedded in the binary so that evaluations,
+//! clients, demos and the residual stage work on a fresh clone without training first. `PROVENANCE.md` next
+//! to each says how it was made.
+
+use std::path::Path;
+
+use crate::checkpoint::{self, Checkpoint};
+use crate::error::Result;
+
+/// The name that stands for the shipped default nominal policy wherever a checkpoint path is taken.
+pub const DEFAULT: &str = "default";
+
+/// The name that stands for the shipped terrain nominal policy (NLP), which `--nominal nlp` freezes for stage 2.
+pub const NLP: &str = "nlp";
+
+/// One policy embedded in the binary.
+struct ShippedPolicy {
+    /// The name that stands for it in place of a checkpoint path.
+    name: &'static str,
+    /// Its folder in the repository (reported in errors).
+    folder: &'static str,
+    /// Its `meta.json`.
+    meta: &'static [u8],
+    /// Its `weights.safetensors`.
+    weights: &'static [u8],
+}
+
+/// Every shipped policy: the flat default (learner/policies/default/PROVENANCE.md) and the terrain
+/// nominal (learner/policies/nlp/PROVENANCE.md).
+const SHIPPED: [ShippedPolicy; 2] = [
+    ShippedPolicy {
+        name: DEFAULT,
+        folder: "learner/policies/default",
+        meta: include_bytes!("../../policies/default/meta.json"),
+        weights: include_bytes!("../../policies/default/weights.safetensors"),
+    },
+    ShippedPolicy {
+        name: NLP,
+        folder: "learner/policies/nlp",
+        meta: include_bytes!("../../policies/nlp/meta.json"),
+        weights: include_bytes!("../../policies/nlp/weights.safetensors"),
+    },
+];
+
+/// Loads `path`, or the embedded policy when `path` is one of the shipped names (`default`, `nlp`).
+pub fn load(path: &Path) -> Result<Checkpoint> {
+    if let Some(shipped) = SHIPPED.iter().find(|shipped| path == Path::new(shipped.name)) {
+        return checkpoint::from_parts(Path::new(shipped.folder), shipped.meta, shipped.weights);
+    }
+    checkpoint::load(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_shipped_policy_loads_and_verifies_without_its_critic() {
+        for name in [DEFAULT, NLP] {
+            let policy = load(Path::new(name)).unwrap();
+            assert!(policy.tensors.contains_key("net.std"), "{name}");
+            assert!(policy.tensors.contains_key("net.encoder.0.weight"), "{name}");
+            assert!(policy.tensors.keys().all(|tensor| !tensor.starts_with("net.critic.")), "{name}");
+        }
+    }
+
+    #[test]
+    fn a_path_that_is_not_a_shipped_name_is_read_from_disk() {
+        let error = load(Path::new("no/such/checkpoint")).unwrap_err().to_string();
+        assert!(error.contains("no/such/checkpoint"), "{error}");
+    }
+}

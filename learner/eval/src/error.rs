@@ -1,0 +1,31 @@
+//! The error type of the evaluation crate.
+
+/// What can go wrong in an evaluation.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// An evaluation parameter is out of range; names it.
+    #[error("invalid evaluation parameter `{field}`: {reason}")]
+    InvalidParameter {
+        /// The parameter.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A checkpoint or config could not be used.
+    #[error(transparent)]
+    Core(#[from] thermoloco_core::CoreError),
+    /// The policy or its rollout failed.
+    #[error(transparent)]
+    Actor(#[from] thermoloco_actor::ActorError),
+    /// The envs failed.
+    #[error(transparent)]
+    Env(#[from] thermoloco_envs::EnvError),
+}
+
+/// Shorthand result type of the evaluation crate.
+pub type Result<T> = std::result::Result<T, EvalError>;
+
+/// Builds an [`EvalError::InvalidParameter`].
+pub fn invalid(field: &str, reason: impl Into<String>) -> EvalError {
+    EvalError::InvalidParameter { field: field.to_string(), reason: reason.into() }
+}

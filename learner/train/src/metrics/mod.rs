@@ -1,0 +1,83 @@
+//! Everything an iteration reports, in one place, like rsl_rl's logger: the [`IterationLog`], its
+//! line in `RUN_DIR/metrics.jsonl` (`jsonl`), the Prometheus gauges (`prometheus`), the thermal
+//! figures (`thermal`) and the printed progress line (`print`).
+//!
+//! [`MetricsRecorder::record`] sets the Prometheus gauges before it appends the metrics line, so
+//! that whoever reads an iteration in the log finds the endpoint at that iteration or later.
+
+pub mod jsonl;
+pub mod print;
+pub mod prometheus;
+pub mod thermal;
+
+use std::sync::Arc;
+
+use serde::Serialize;
+use thermoloco_core::GatherStats;
+use thermoloco_service::Hub;
+
+use crate::error::Result;
+use crate::ppo::UpdateStats;
+use jsonl::MetricsLog;
+use thermal::ThermalStats;
+
+/// What one iteration reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct IterationLog {
+    /// Iterations completed.
+    pub iteration: usize,
+    /// Samples so far.
+    pub samples: u64,
+    /// Wall time so far, s.
+    pub wall_time_s: f64,
+    /// Samples per second of this iteration.
+    pub samples_per_s: f64,
+    /// Seconds collecting.
+    pub collect_s: f64,
+    /// Seconds updating.
+    pub learn_s: f64,
+    /// Mean reward per step.
+    pub mean_reward: f32,
+    /// Episodes that ended.
+    pub episodes: usize,
+    /// Mean return of the ended episodes.
+    pub mean_episode_return: Option<f32>,
+    /// Mean episode length of the ended episodes, steps.
+    pub mean_episode_length: Option<f32>,
+    /// legged_gym's command-curriculum metric over the ended episodes.
+    pub track_lin_frac: Option<f32>,
+    /// Mean terrain level.
+    pub mean_terrain_level: f32,
+    /// vx command range.
+    pub lin_vel_x: [f32; 2],
+    /// Mean action std.
+    pub action_std: f32,
+    /// Losses.
+    pub update: UpdateStats,
+    /// How the rollouts were gathered from remote actors (zeros in process).
+    pub gather: GatherStats,
+    /// Temperatures and the residual's intervention (stages whose critic observes temperatures).
+    pub thermal: Option<ThermalStats>,
+}
+
+/// Where each iteration's figures go: the Prometheus gauges (a no-op without an installed
+/// recorder), then the run's `metrics.jsonl`.
+pub struct MetricsRecorder {
+    /// The run's `metrics.jsonl`.
+    log: MetricsLog,
+    /// The hub whose counters are exported with each iteration (remote rollouts).
+    hub: Option<Arc<Hub>>,
+}
+
+impl MetricsRecorder {
+    /// Records into `log`, with `hub`'s counters when the rollouts come from remote actors.
+    pub fn new(log: MetricsLog, hub: Option<Arc<Hub>>) -> Self {
+        Self { log, hub }
+    }
+
+    /// Records one iteration of `stage`: gauges first, then the metrics line.
+    pub fn record(&mut self, stage: &'static str, iteration: &IterationLog) -> Result<()> {
+        prometheus::record_iteration(stage, iteration, self.hub.as_ref().map(|hub| &hub.metrics));
+        self.log.append(iteration)
+    }
+}
