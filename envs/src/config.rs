@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::checks::{non_negative, positive, range};
 use crate::error::{invalid, EnvError, Result};
 use crate::layout::{LayoutOptions, ObservationLayout, Stage};
 use crate::terrain::TerrainConfig;
@@ -153,27 +154,6 @@ impl EnvConfig {
         self.terrain.validate()?;
         Ok(())
     }
-}
-
-fn positive(field: &str, value: f32) -> Result<()> {
-    if value.is_finite() && value > 0.0 {
-        return Ok(());
-    }
-    Err(invalid(field, format!("must be a positive number, got {value}")))
-}
-
-fn non_negative(field: &str, value: f32) -> Result<()> {
-    if value.is_finite() && value >= 0.0 {
-        return Ok(());
-    }
-    Err(invalid(field, format!("must be a non-negative number, got {value}")))
-}
-
-fn range(field: &str, value: [f32; 2]) -> Result<()> {
-    if value[0].is_finite() && value[1].is_finite() && value[0] <= value[1] {
-        return Ok(());
-    }
-    Err(invalid(field, format!("must be [low, high] with low <= high, got {value:?}")))
 }
 
 /// Physics integration settings.

@@ -1,6 +1,7 @@
 //! thermoloco-envs: a Unitree A1 on rapier with the paper's terrains, randomisation, observations,
 //! rewards and motor thermal model, stepped in parallel with rayon.
 
+pub mod checks;
 pub mod config;
 pub mod error;
 pub mod layout;

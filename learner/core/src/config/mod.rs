@@ -7,6 +7,9 @@ use serde::{Deserialize, Serialize};
 use thermoloco_envs::terrain::TerrainKind;
 use thermoloco_envs::{EnvConfig, Stage};
 
+use thermoloco_envs::checks::{at_least_one, layers, positive};
+
+
 use crate::error::{invalid, CoreError, Result};
 
 mod sections;
@@ -253,50 +256,25 @@ impl TrainConfig {
     /// Checks every field; names the first at fault.
     pub fn validate(&self) -> Result<()> {
         self.env.validate()?;
-        if self.env.stage == Stage::Residual
-            && !(self.residual.initial_std.is_finite() && self.residual.initial_std > 0.0)
-        {
-            return Err(invalid("residual.initial_std", "must be positive"));
+        if self.env.stage == Stage::Residual {
+            positive("residual.initial_std", self.residual.initial_std)?;
+            layers("residual.actor_hidden", &self.residual.actor_hidden)?;
         }
-        let ppo = &self.ppo;
-        if ppo.steps_per_env == 0 || ppo.epochs == 0 || ppo.minibatches == 0 {
-            return Err(invalid("ppo.steps_per_env", "steps per env, epochs and minibatches must be at least 1"));
-        }
-        if self.samples_per_iteration() < ppo.minibatches as u64 {
+        self.ppo.validate()?;
+        if self.samples_per_iteration() < self.ppo.minibatches as u64 {
             return Err(invalid("ppo.minibatches", "more minibatches than samples per iteration"));
         }
-        for (field, value) in
-            [("ppo.learning_rate", ppo.learning_rate), ("ppo.initial_std", ppo.initial_std), ("ppo.clip", ppo.clip)]
-        {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(invalid(field, format!("must be positive, got {value}")));
-            }
-        }
-        let [floor, ceiling] = ppo.learning_rate_bounds;
-        if !(floor.is_finite() && ceiling.is_finite() && floor > 0.0 && floor <= ceiling) {
-            return Err(invalid(
-                "ppo.learning_rate_bounds",
-                format!("must be 0 < floor <= ceiling, got [{floor}, {ceiling}]"),
-            ));
-        }
-        if !(0.0..=1.0).contains(&ppo.gamma) || !(0.0..=1.0).contains(&ppo.lambda) {
-            return Err(invalid("ppo.gamma", "gamma and lambda must be in [0, 1]"));
-        }
-        if self.networks.actor_hidden.is_empty() || self.networks.critic_hidden.is_empty() {
-            return Err(invalid("networks.actor_hidden", "needs at least one hidden layer"));
-        }
-        if self.him.prototypes == 0 || self.him.sinkhorn_iterations == 0 {
-            return Err(invalid("him.prototypes", "prototypes and Sinkhorn iterations must be at least 1"));
-        }
+        self.networks.validate()?;
+        self.him.validate()?;
         if self.him.enabled && !self.env.observations.estimator {
             return Err(invalid(
                 "him.enabled",
                 "the actor has no estimator inputs (env.observations.estimator = false)",
             ));
         }
-        if self.checkpoint_every == 0 || self.keep_checkpoints == 0 {
-            return Err(invalid("checkpoint_every", "checkpoint interval and count must be at least 1"));
-        }
+        self.curriculum.validate()?;
+        at_least_one("checkpoint_every", self.checkpoint_every)?;
+        at_least_one("keep_checkpoints", self.keep_checkpoints)?;
         self.remote.validate()?;
         if self.device != "cpu" && self.device != "cuda" {
             return Err(invalid("device", format!("`{}` is neither cpu nor cuda", self.device)));
@@ -344,5 +322,57 @@ mod tests {
         assert!(error.contains("ppo.learning_rate_bounds"), "{error}");
         let error = TrainConfig::from_toml_str("device = \"tpu\"\n").unwrap_err().to_string();
         assert!(error.contains("device"), "{error}");
+    }
+
+    #[test]
+    fn each_bad_field_is_named_itself() {
+        let cases = [
+            ("[ppo]\nsteps_per_env = 0\n", "ppo.steps_per_env"),
+            ("[ppo]\nepochs = 0\n", "ppo.epochs"),
+            ("[ppo]\nminibatches = 0\n", "ppo.minibatches"),
+            ("[ppo]\nminibatches = 100000000\n", "ppo.minibatches"),
+            ("[ppo]\nlearning_rate = 0.0\n", "ppo.learning_rate"),
+            ("[ppo]\ninitial_std = -1.0\n", "ppo.initial_std"),
+            ("[ppo]\nclip = 0.0\n", "ppo.clip"),
+            ("[ppo]\ndesired_kl = 0.0\n", "ppo.desired_kl"),
+            ("[ppo]\ngamma = 1.5\n", "ppo.gamma"),
+            ("[ppo]\nlambda = -0.1\n", "ppo.lambda"),
+            ("[ppo]\nvalue_coefficient = -1.0\n", "ppo.value_coefficient"),
+            ("[ppo]\nentropy_coefficient = -1.0\n", "ppo.entropy_coefficient"),
+            ("[ppo]\nmax_grad_norm = 0.0\n", "ppo.max_grad_norm"),
+            ("[networks]\nactor_hidden = []\n", "networks.actor_hidden"),
+            ("[networks]\ncritic_hidden = []\n", "networks.critic_hidden"),
+            ("[networks]\nencoder_hidden = [0]\n", "networks.encoder_hidden"),
+            ("[him]\nprototypes = 0\n", "him.prototypes"),
+            ("[him]\nsinkhorn_iterations = 0\n", "him.sinkhorn_iterations"),
+            ("[him]\ntemperature = 0.0\n", "him.temperature"),
+            ("[him]\nsinkhorn_epsilon = 0.0\n", "him.sinkhorn_epsilon"),
+            ("[him]\nmax_grad_norm = 0.0\n", "him.max_grad_norm"),
+            ("[curriculum]\ncommand_threshold = 0.0\n", "curriculum.command_threshold"),
+            ("[curriculum]\ncommand_step = 0.0\n", "curriculum.command_step"),
+            ("[curriculum]\nmax_lin_vel_x = -1.0\n", "curriculum.max_lin_vel_x"),
+            ("checkpoint_every = 0\n", "checkpoint_every"),
+            ("keep_checkpoints = 0\n", "keep_checkpoints"),
+            ("[remote]\nmin_fraction = 0.0\n", "remote.min_fraction"),
+            ("[remote]\ndeadline_s = 0.0\n", "remote.deadline_s"),
+            ("[remote]\nheartbeat_timeout_s = -1.0\n", "remote.heartbeat_timeout_s"),
+            ("[remote]\nheartbeat_interval_ms = 5000\n", "remote.heartbeat_interval_ms"),
+            ("[remote]\nmax_actors = 0\n", "remote.max_actors"),
+            ("[remote]\nmax_message_bytes = 1000\n", "remote.max_message_bytes"),
+            ("[remote]\nmax_buffered_bytes = 65536\n", "remote.max_buffered_bytes"),
+        ];
+        for (text, field) in cases {
+            let error = TrainConfig::from_toml_str(text).unwrap_err().to_string();
+            assert!(error.contains(&format!("`{field}`")) || error.contains(field), "{text}: {error}");
+        }
+        let mut residual = TrainConfig::smoke();
+        residual.env.stage = Stage::Residual;
+        residual.residual.initial_std = 0.0;
+        let error = residual.validate().unwrap_err().to_string();
+        assert!(error.contains("`residual.initial_std`"), "{error}");
+        residual.residual.initial_std = 0.1;
+        residual.residual.actor_hidden.clear();
+        let error = residual.validate().unwrap_err().to_string();
+        assert!(error.contains("`residual.actor_hidden`"), "{error}");
     }
 }

@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
+use thermoloco_envs::checks::{at_least_one, fraction, layers, non_negative, positive, within};
+
 use crate::error::{invalid, Result};
 
 /// Network sizes.
@@ -16,6 +18,18 @@ pub struct NetworkConfig {
     pub critic_hidden: Vec<usize>,
     /// Encoder hidden sizes ([128, 64], HIMLoco).
     pub encoder_hidden: Vec<usize>,
+}
+
+impl NetworkConfig {
+    /// Checks every field; names the first at fault.
+    pub fn validate(&self) -> Result<()> {
+        layers("networks.actor_hidden", &self.actor_hidden)?;
+        layers("networks.critic_hidden", &self.critic_hidden)?;
+        if self.encoder_hidden.contains(&0) {
+            return Err(invalid("networks.encoder_hidden", "no layer may have size 0"));
+        }
+        Ok(())
+    }
 }
 
 impl Default for NetworkConfig {
@@ -38,6 +52,16 @@ pub struct CurriculumConfig {
     pub command_step: f32,
     /// Largest |vx| the curriculum reaches, m/s (2.0, paper).
     pub max_lin_vel_x: f32,
+}
+
+impl CurriculumConfig {
+    /// Checks every field; names the first at fault.
+    pub fn validate(&self) -> Result<()> {
+        fraction("curriculum.command_threshold", self.command_threshold)?;
+        positive("curriculum.command_step", self.command_step)?;
+        positive("curriculum.max_lin_vel_x", self.max_lin_vel_x)?;
+        Ok(())
+    }
 }
 
 impl Default for CurriculumConfig {
@@ -122,6 +146,44 @@ pub struct HimConfig {
     pub enabled: bool,
 }
 
+impl PpoConfig {
+    /// Checks every field; names the first at fault.
+    pub fn validate(&self) -> Result<()> {
+        at_least_one("ppo.steps_per_env", self.steps_per_env)?;
+        at_least_one("ppo.epochs", self.epochs)?;
+        at_least_one("ppo.minibatches", self.minibatches)?;
+        positive("ppo.learning_rate", self.learning_rate)?;
+        positive("ppo.desired_kl", self.desired_kl)?;
+        let [floor, ceiling] = self.learning_rate_bounds;
+        if !(floor.is_finite() && ceiling.is_finite() && floor > 0.0 && floor <= ceiling) {
+            return Err(invalid(
+                "ppo.learning_rate_bounds",
+                format!("must be 0 < floor <= ceiling, got [{floor}, {ceiling}]"),
+            ));
+        }
+        within("ppo.gamma", self.gamma, 0.0, 1.0)?;
+        within("ppo.lambda", self.lambda, 0.0, 1.0)?;
+        positive("ppo.clip", self.clip)?;
+        non_negative("ppo.value_coefficient", self.value_coefficient)?;
+        non_negative("ppo.entropy_coefficient", self.entropy_coefficient)?;
+        positive("ppo.max_grad_norm", self.max_grad_norm)?;
+        positive("ppo.initial_std", self.initial_std)?;
+        Ok(())
+    }
+}
+
+impl HimConfig {
+    /// Checks every field; names the first at fault.
+    pub fn validate(&self) -> Result<()> {
+        at_least_one("him.prototypes", self.prototypes)?;
+        positive("him.temperature", self.temperature)?;
+        positive("him.sinkhorn_epsilon", self.sinkhorn_epsilon)?;
+        at_least_one("him.sinkhorn_iterations", self.sinkhorn_iterations)?;
+        positive("him.max_grad_norm", self.max_grad_norm)?;
+        Ok(())
+    }
+}
+
 impl Default for HimConfig {
     fn default() -> Self {
         Self {
@@ -175,16 +237,9 @@ impl Default for RemoteConfig {
 impl RemoteConfig {
     /// Checks every field; names the first at fault.
     pub fn validate(&self) -> Result<()> {
-        if !(self.min_fraction > 0.0 && self.min_fraction <= 1.0) {
-            return Err(invalid("remote.min_fraction", "must be in (0, 1]"));
-        }
-        for (field, value) in
-            [("remote.deadline_s", self.deadline_s), ("remote.heartbeat_timeout_s", self.heartbeat_timeout_s)]
-        {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(invalid(field, format!("must be positive, got {value}")));
-            }
-        }
+        fraction("remote.min_fraction", self.min_fraction)?;
+        positive("remote.deadline_s", self.deadline_s)?;
+        positive("remote.heartbeat_timeout_s", self.heartbeat_timeout_s)?;
         if self.heartbeat_interval_ms == 0 || f64::from(self.heartbeat_interval_ms) / 1000.0 >= self.heartbeat_timeout_s
         {
             return Err(invalid(
@@ -192,14 +247,12 @@ impl RemoteConfig {
                 "must be positive and shorter than the heartbeat timeout",
             ));
         }
-        if self.max_actors == 0
-            || self.max_message_bytes < 64 * 1024
-            || self.max_buffered_bytes < self.max_message_bytes
-        {
-            return Err(invalid(
-                "remote.max_message_bytes",
-                "needs max_actors >= 1, max_message_bytes >= 64 KiB <= max_buffered_bytes",
-            ));
+        at_least_one("remote.max_actors", self.max_actors)?;
+        if self.max_message_bytes < 64 * 1024 {
+            return Err(invalid("remote.max_message_bytes", format!("must be at least 64 KiB, got {}", self.max_message_bytes)));
+        }
+        if self.max_buffered_bytes < self.max_message_bytes {
+            return Err(invalid("remote.max_buffered_bytes", "must be at least remote.max_message_bytes"));
         }
         Ok(())
     }

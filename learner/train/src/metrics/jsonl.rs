@@ -54,8 +54,10 @@ impl MetricsLog {
 
     /// Appends one iteration's line.
     pub fn append(&mut self, log: &IterationLog) -> Result<()> {
-        let line = serde_json::to_string(log).expect("an iteration log serialises");
-        writeln!(self.file, "{line}").map_err(|source| LearnerError::Io { path: self.path.clone(), source })
+        let mut line = serde_json::to_string(log).expect("an iteration log serialises");
+        line.push('\n');
+        // One write of the whole line, so that a reader never sees it without its end.
+        self.file.write_all(line.as_bytes()).map_err(|source| LearnerError::Io { path: self.path.clone(), source })
     }
 }
 
