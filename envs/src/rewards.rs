@@ -5,6 +5,8 @@
 //! terrain height under the base; foot clearance compares each foot's z in the base frame with the
 //! target and weights the squared error by the foot's horizontal speed in the base frame.
 
+use crate::thermal::{ThermalWeighting, NUM_MOTORS};
+
 /// exp(-||cmd_xy - v_xy||^2 / sigma); velocities in the base frame, m/s.
 pub fn tracking_lin_vel(command_xy: [f32; 2], velocity_xy: [f32; 2], sigma: f32) -> f32 {
     let error = (command_xy[0] - velocity_xy[0]).powi(2) + (command_xy[1] - velocity_xy[1]).powi(2);
@@ -102,6 +104,90 @@ pub fn smoothness(action: &[f32], last_action: &[f32], last_last_action: &[f32])
         .sum()
 }
 
+
+/// Everything Table I needs about one step, base-frame quantities in SI units.
+pub struct StepQuantities<'a> {
+    /// Velocity command (vx, vy, yaw rate).
+    pub commands: [f32; 3],
+    /// Base linear velocity, m/s.
+    pub lin_vel: [f32; 3],
+    /// Base angular velocity, rad/s.
+    pub ang_vel: [f32; 3],
+    /// Projected gravity.
+    pub gravity: [f32; 3],
+    /// Joint velocities now and one policy step ago, rad/s.
+    pub dq: &'a [f32],
+    /// Joint velocities one policy step ago, rad/s.
+    pub dq_last: &'a [f32],
+    /// Base z minus the mean terrain height of the scan is computed from these, m.
+    pub base_z: f32,
+    /// Mean terrain height under the base scan, m.
+    pub mean_terrain_height: f32,
+    /// Foot z in the base frame, m.
+    pub foot_z: [f32; 4],
+    /// Foot horizontal speed in the base frame, m/s.
+    pub foot_speed: [f32; 4],
+    /// Actions the action terms apply to (nominal in stage 1, residual in stage 2): now, t-1, t-2.
+    pub actions: [&'a [f32]; 3],
+}
+
+/// The weighted sum of Table I (R_nom) without the dt factor and without the termination term (added
+/// by the caller after the optional clipping at zero, as legged_gym does), and its two tracking terms.
+pub fn nominal_reward(weights: &crate::config::RewardConfig, step: &StepQuantities, dt: f32) -> (f32, f32, f32) {
+    let sigma = weights.tracking_sigma;
+    let lin = weights.tracking_lin_vel
+        * tracking_lin_vel([step.commands[0], step.commands[1]], [step.lin_vel[0], step.lin_vel[1]], sigma);
+    let ang = weights.tracking_ang_vel * tracking_ang_vel(step.commands[2], step.ang_vel[2], sigma);
+    let [action, last, before] = step.actions;
+    let penalties = weights.lin_vel_z * lin_vel_z(step.lin_vel[2])
+        + weights.ang_vel_xy * ang_vel_xy(step.ang_vel)
+        + weights.orientation * orientation(step.gravity)
+        + weights.dof_acc * dof_acc(step.dq, step.dq_last, dt)
+        + weights.base_height * base_height(step.base_z, step.mean_terrain_height, weights.base_height_target)
+        + weights.foot_clearance * foot_clearance(step.foot_z, step.foot_speed, weights.foot_clearance_target)
+        + weights.action_rate * action_rate(action, last)
+        + weights.smoothness * smoothness(action, last, before);
+    (lin + ang + penalties, lin, ang)
+}
+
+/// R_reg of eq. 8 without the dt factor: w_reg ||a_res||^2.
+pub fn residual_regularisation(weight: f32, residual: &[f32]) -> f32 {
+    weight * residual.iter().map(|value| value * value).sum::<f32>()
+}
+
+/// The weight of motor temperature `temperature` (C) in R_th.
+pub fn thermal_weight(weighting: ThermalWeighting, sigma: f32, max_temperature: f32, temperature: f32) -> f32 {
+    let margin = sigma * (max_temperature - temperature);
+    match weighting {
+        ThermalWeighting::Printed => (-margin.min(0.0)).exp(),
+        ThermalWeighting::Clipped => (-margin.max(0.0)).exp(),
+        ThermalWeighting::Unclipped => (-margin).exp(),
+    }
+}
+
+/// R_th of eq. 7 without the dt factor: w_th sum_i dT_i/dt weight(T_i).
+pub fn thermal_reward(
+    weighting: ThermalWeighting,
+    weight: f32,
+    sigma: f32,
+    max_temperature: f32,
+    rates: &[f32; NUM_MOTORS],
+    temperatures: &[f32; NUM_MOTORS],
+) -> f32 {
+    let sum: f32 = rates
+        .iter()
+        .zip(temperatures)
+        .map(|(rate, temperature)| rate * thermal_weight(weighting, sigma, max_temperature, *temperature))
+        .sum();
+    weight * sum
+}
+
+/// R_res of eq. 6, the residual stage's reward: R_th + R_reg + R_nom (each already weighted, without
+/// the dt factor), summed as (R_nom + R_th) + R_reg so that it rounds as it always has.
+pub fn residual_reward(thermal: f32, regularisation: f32, nominal: f32) -> f32 {
+    nominal + thermal + regularisation
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -158,54 +244,37 @@ mod tests {
         let (mut air, mut last) = ([0.3f32, 0.0, 0.0, 0.0], [false; 4]);
         close(feet_air_time(&mut air, &mut last, [true; 4], [0.05, 0.0], dt), 0.0);
     }
-}
+    #[test]
+    fn the_three_readings_of_eq_7_by_hand() {
+        let weight = |reading, t| thermal_weight(reading, 0.35, 60.0, t);
+        // As printed: 1 below T_max; exp(0.35 * 5) above.
+        assert_eq!(weight(ThermalWeighting::Printed, 30.0), 1.0);
+        assert!((weight(ThermalWeighting::Printed, 65.0) - 1.75f32.exp()).abs() < 1e-5);
+        // Clipped: exp(-0.35 * 30) = 2.75e-5 at 30 C, exp(-3.5) = 0.0302 at 50 C, 1 above.
+        assert!((weight(ThermalWeighting::Clipped, 30.0) - (-10.5f32).exp()).abs() < 1e-9);
+        assert!((weight(ThermalWeighting::Clipped, 50.0) - 0.030197).abs() < 1e-5);
+        assert_eq!(weight(ThermalWeighting::Clipped, 70.0), 1.0);
+        // Unclipped: same below, exp(3.5) = 33.1 at 70 C.
+        assert!((weight(ThermalWeighting::Unclipped, 50.0) - 0.030197).abs() < 1e-5);
+        assert!((weight(ThermalWeighting::Unclipped, 70.0) - 33.115).abs() < 1e-2);
+    }
 
-/// Everything Table I needs about one step, base-frame quantities in SI units.
-pub struct StepQuantities<'a> {
-    /// Velocity command (vx, vy, yaw rate).
-    pub commands: [f32; 3],
-    /// Base linear velocity, m/s.
-    pub lin_vel: [f32; 3],
-    /// Base angular velocity, rad/s.
-    pub ang_vel: [f32; 3],
-    /// Projected gravity.
-    pub gravity: [f32; 3],
-    /// Joint velocities now and one policy step ago, rad/s.
-    pub dq: &'a [f32],
-    /// Joint velocities one policy step ago, rad/s.
-    pub dq_last: &'a [f32],
-    /// Base z minus the mean terrain height of the scan is computed from these, m.
-    pub base_z: f32,
-    /// Mean terrain height under the base scan, m.
-    pub mean_terrain_height: f32,
-    /// Foot z in the base frame, m.
-    pub foot_z: [f32; 4],
-    /// Foot horizontal speed in the base frame, m/s.
-    pub foot_speed: [f32; 4],
-    /// Actions the action terms apply to (nominal in stage 1, residual in stage 2): now, t-1, t-2.
-    pub actions: [&'a [f32]; 3],
-}
+    #[test]
+    fn thermal_reward_penalises_heating_of_hot_motors() {
+        let mut rates = [0.0f32; NUM_MOTORS];
+        let mut temperatures = [30.0f32; NUM_MOTORS];
+        rates[2] = 0.1;
+        temperatures[2] = 60.0;
+        // -1000 * 0.1 C/s * 1
+        let reward = thermal_reward(ThermalWeighting::Clipped, -1000.0, 0.35, 60.0, &rates, &temperatures);
+        assert!((reward + 100.0).abs() < 1e-3, "{reward}");
+        // a cooling hot motor is rewarded
+        rates[2] = -0.1;
+        assert!(thermal_reward(ThermalWeighting::Clipped, -1000.0, 0.35, 60.0, &rates, &temperatures) > 99.9);
+    }
 
-/// The weighted sum of Table I (R_nom) without the dt factor and without the termination term (added
-/// by the caller after the optional clipping at zero, as legged_gym does), and its two tracking terms.
-pub fn nominal_reward(weights: &crate::config::RewardConfig, step: &StepQuantities, dt: f32) -> (f32, f32, f32) {
-    let sigma = weights.tracking_sigma;
-    let lin = weights.tracking_lin_vel
-        * tracking_lin_vel([step.commands[0], step.commands[1]], [step.lin_vel[0], step.lin_vel[1]], sigma);
-    let ang = weights.tracking_ang_vel * tracking_ang_vel(step.commands[2], step.ang_vel[2], sigma);
-    let [action, last, before] = step.actions;
-    let penalties = weights.lin_vel_z * lin_vel_z(step.lin_vel[2])
-        + weights.ang_vel_xy * ang_vel_xy(step.ang_vel)
-        + weights.orientation * orientation(step.gravity)
-        + weights.dof_acc * dof_acc(step.dq, step.dq_last, dt)
-        + weights.base_height * base_height(step.base_z, step.mean_terrain_height, weights.base_height_target)
-        + weights.foot_clearance * foot_clearance(step.foot_z, step.foot_speed, weights.foot_clearance_target)
-        + weights.action_rate * action_rate(action, last)
-        + weights.smoothness * smoothness(action, last, before);
-    (lin + ang + penalties, lin, ang)
-}
-
-/// R_reg of eq. 8 without the dt factor: w_reg ||a_res||^2.
-pub fn residual_regularisation(weight: f32, residual: &[f32]) -> f32 {
-    weight * residual.iter().map(|value| value * value).sum::<f32>()
+    #[test]
+    fn eq_6_adds_the_three_terms() {
+        assert_eq!(residual_reward(-0.5, -0.25, 1.0), 0.25);
+    }
 }

@@ -17,7 +17,7 @@ fn observed_velocity_heads_the_frame_and_the_critic_is_the_frame() {
     let layout = envs.layout().clone();
     assert_eq!((layout.frame_size, layout.actor_size, layout.critic_size), (48, 48, 48));
     for _ in 0..3 {
-        envs.step(&vec![0.0; 4 * 12], None).unwrap();
+        envs.step(&[0.0; 4 * 12], None).unwrap();
     }
     let buffers = envs.buffers();
     for (index, env) in envs.envs().iter().enumerate() {

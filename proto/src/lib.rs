@@ -5,7 +5,9 @@
 
 pub mod transport;
 
-/// Generated messages, client and server of package `thermoloco.v1`.
+/// Generated messages, client and server of package `thermoloco.v1` (their docs are the comments
+/// of `proto/thermoloco.proto`).
+#[allow(missing_docs)]
 pub mod v1 {
     tonic::include_proto!("thermoloco.v1");
 }
@@ -20,16 +22,42 @@ pub enum TensorError {
     Missing(String),
     /// Wrong dtype.
     #[error("tensor `{name}` has dtype {found:?}, expected {expected:?}")]
-    DType { name: String, found: i32, expected: DType },
+    DType {
+        /// The tensor.
+        name: String,
+        /// The dtype received (its protobuf number).
+        found: i32,
+        /// The dtype expected.
+        expected: DType,
+    },
     /// Wrong shape.
     #[error("tensor `{name}` has shape {found:?}, expected {expected:?}")]
-    Shape { name: String, found: Vec<u64>, expected: Vec<u64> },
+    Shape {
+        /// The tensor.
+        name: String,
+        /// The shape received.
+        found: Vec<u64>,
+        /// The shape expected.
+        expected: Vec<u64>,
+    },
     /// Byte length does not match the shape.
     #[error("tensor `{name}` has {found} bytes, its shape needs {expected}")]
-    Length { name: String, found: usize, expected: usize },
+    Length {
+        /// The tensor.
+        name: String,
+        /// Bytes received.
+        found: usize,
+        /// Bytes the shape needs.
+        expected: usize,
+    },
     /// A NaN or infinite value.
     #[error("tensor `{name}` holds a non-finite value at index {index}")]
-    NonFinite { name: String, index: usize },
+    NonFinite {
+        /// The tensor.
+        name: String,
+        /// Index of the first non-finite value.
+        index: usize,
+    },
 }
 
 /// Encodes f32 values of `shape` as a little-endian tensor.

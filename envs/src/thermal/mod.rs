@@ -14,10 +14,7 @@ mod state;
 use nalgebra::{SMatrix, SVector};
 
 pub use params::{ComputerParams, CouplingParams, MotorParams, ThermalParams, A1_THERMAL_TOML};
-pub use state::{
-    thermal_reward, thermal_weight, InitialMotorDraw, MotorThermalState, OverheatEvent, Protection, ThermalConfig,
-    ThermalWeighting,
-};
+pub use state::{InitialMotorDraw, MotorThermalState, OverheatEvent, Protection, ThermalConfig, ThermalWeighting};
 
 /// Number of thermal nodes.
 pub const NUM_NODES: usize = 14;

@@ -22,33 +22,6 @@ pub enum ThermalWeighting {
     Unclipped,
 }
 
-/// The weight of motor temperature `temperature` (C) in R_th.
-pub fn thermal_weight(weighting: ThermalWeighting, sigma: f32, max_temperature: f32, temperature: f32) -> f32 {
-    let margin = sigma * (max_temperature - temperature);
-    match weighting {
-        ThermalWeighting::Printed => (-margin.min(0.0)).exp(),
-        ThermalWeighting::Clipped => (-margin.max(0.0)).exp(),
-        ThermalWeighting::Unclipped => (-margin).exp(),
-    }
-}
-
-/// R_th of eq. 7 without the dt factor: w_th sum_i dT_i/dt weight(T_i).
-pub fn thermal_reward(
-    weighting: ThermalWeighting,
-    weight: f32,
-    sigma: f32,
-    max_temperature: f32,
-    rates: &[f32; NUM_MOTORS],
-    temperatures: &[f32; NUM_MOTORS],
-) -> f32 {
-    let sum: f32 = rates
-        .iter()
-        .zip(temperatures)
-        .map(|(rate, temperature)| rate * thermal_weight(weighting, sigma, max_temperature, *temperature))
-        .sum();
-    weight * sum
-}
-
 /// What the motor driver does above T_max (the real robot's protection), for evaluations.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(rename_all = "snake_case", tag = "mode")]
@@ -266,35 +239,6 @@ fn draw(rng: &mut ChaCha8Rng, range: [f32; 2]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_three_readings_of_eq_7_by_hand() {
-        let weight = |reading, t| thermal_weight(reading, 0.35, 60.0, t);
-        // As printed: 1 below T_max; exp(0.35 * 5) above.
-        assert_eq!(weight(ThermalWeighting::Printed, 30.0), 1.0);
-        assert!((weight(ThermalWeighting::Printed, 65.0) - 1.75f32.exp()).abs() < 1e-5);
-        // Clipped: exp(-0.35 * 30) = 2.75e-5 at 30 C, exp(-3.5) = 0.0302 at 50 C, 1 above.
-        assert!((weight(ThermalWeighting::Clipped, 30.0) - (-10.5f32).exp()).abs() < 1e-9);
-        assert!((weight(ThermalWeighting::Clipped, 50.0) - 0.030197).abs() < 1e-5);
-        assert_eq!(weight(ThermalWeighting::Clipped, 70.0), 1.0);
-        // Unclipped: same below, exp(3.5) = 33.1 at 70 C.
-        assert!((weight(ThermalWeighting::Unclipped, 50.0) - 0.030197).abs() < 1e-5);
-        assert!((weight(ThermalWeighting::Unclipped, 70.0) - 33.115).abs() < 1e-2);
-    }
-
-    #[test]
-    fn thermal_reward_penalises_heating_of_hot_motors() {
-        let mut rates = [0.0f32; NUM_MOTORS];
-        let mut temperatures = [30.0f32; NUM_MOTORS];
-        rates[2] = 0.1;
-        temperatures[2] = 60.0;
-        // -1000 * 0.1 C/s * 1
-        let reward = thermal_reward(ThermalWeighting::Clipped, -1000.0, 0.35, 60.0, &rates, &temperatures);
-        assert!((reward + 100.0).abs() < 1e-3, "{reward}");
-        // a cooling hot motor is rewarded
-        rates[2] = -0.1;
-        assert!(thermal_reward(ThermalWeighting::Clipped, -1000.0, 0.35, 60.0, &rates, &temperatures) > 99.9);
-    }
 
     /// Share of 4000 robots whose hottest motor starts below 50 C, and the widest spread within a robot.
     fn cold_share_and_spread(draw: InitialMotorDraw) -> (f64, f64) {

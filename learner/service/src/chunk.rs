@@ -94,7 +94,7 @@ fn episode(stats: &EpisodeStats, env_ids: &[u32], max_steps: u32) -> Result<Epis
         return Err(invalid("episodes.length_steps", format!("{} is outside 1..={max_steps}", stats.length_steps)));
     }
     let first_overheat = (stats.first_overheat_s >= 0.0 && stats.first_overheat_motor >= 0)
-        .then(|| OverheatEvent { time_s: stats.first_overheat_s, motor: stats.first_overheat_motor as usize });
+        .then_some(OverheatEvent { time_s: stats.first_overheat_s, motor: stats.first_overheat_motor as usize });
     if stats.first_overheat_motor >= NUM_JOINTS as i32 {
         return Err(invalid("episodes.first_overheat_motor", "no such motor"));
     }

@@ -9,11 +9,14 @@ use serde::Serialize;
 use crate::config::EnvConfig;
 use crate::layout::{ObservationLayout, Stage, NUM_HEIGHT_POINTS, NUM_JOINTS};
 use crate::observations::{self, FrameInputs};
-use crate::rewards::{self, StepQuantities};
+use crate::rewards::StepQuantities;
 use crate::robot::RobotDescription;
 use crate::sim::{BaseState, RobotWorld};
 use crate::terrain::Terrain;
-use crate::thermal::{self, MotorThermalState, OverheatEvent, ThermalModel, ThermalParams};
+mod reward;
+mod step;
+
+use crate::thermal::{MotorThermalState, OverheatEvent, ThermalModel, ThermalParams};
 
 /// Read-only data shared by every env of a vector.
 pub struct EnvShared {
@@ -428,109 +431,6 @@ impl Env {
         !finite || base.linear_velocity.length() > 50.0 || base.angular_velocity.length() > 200.0
     }
 
-    /// Reward of the step (times dt) and its two tracking parts: Table I (R_nom) in every stage,
-    /// with the action terms on the residual actions plus R_th and R_reg in stage 2 (eq. 6), and R_th
-    /// in the MTP stage when configured (its fine-tuning phase); legged_gym's extra terms where their
-    /// weights are set; the total clipped at zero before the termination term when `only_positive`.
-    fn reward(&mut self, shared: &EnvShared, kinematics: &Kinematics, terminated: bool) -> (f32, f32, f32) {
-        let config = &shared.config;
-        let dt = config.policy_dt();
-        let (foot_z, foot_speed) = self.feet_in_base_frame(&kinematics.base);
-        let residual_stage = config.stage == Stage::Residual;
-        let actions = if residual_stage {
-            [&self.residual_actions[..], &self.last_residual[..], &self.last_last_residual[..]]
-        } else {
-            [&self.actions[..], &self.last_actions[..], &self.last_last_actions[..]]
-        };
-        let step = StepQuantities {
-            commands: self.commands,
-            lin_vel: kinematics.lin_vel,
-            ang_vel: kinematics.ang_vel,
-            gravity: kinematics.gravity,
-            dq: &self.dq,
-            dq_last: &self.dq_last,
-            base_z: kinematics.base.position.z,
-            mean_terrain_height: kinematics.heights.iter().sum::<f32>() / NUM_HEIGHT_POINTS as f32,
-            foot_z,
-            foot_speed,
-            actions,
-        };
-        let (mut total, lin, ang) = rewards::nominal_reward(&config.rewards, &step, dt);
-        total += self.legged_gym_terms(shared);
-        let thermal_config = &config.thermal;
-        if residual_stage || (config.stage == Stage::Mtp && thermal_config.reward_in_mtp) {
-            let max_temperature = shared.thermal_model.params.max_temperature_c as f32;
-            let temperatures = self.thermal.motor_temperatures();
-            total += thermal::thermal_reward(
-                thermal_config.weighting,
-                thermal_config.reward_weight,
-                thermal_config.sigma,
-                max_temperature,
-                &self.thermal.rates,
-                &temperatures,
-            );
-        }
-        if residual_stage {
-            total += rewards::residual_regularisation(thermal_config.residual_regularisation, &self.residual_actions);
-        }
-        if config.rewards.only_positive {
-            total = total.max(0.0);
-        }
-        if terminated {
-            total += config.rewards.termination;
-        }
-        (total * dt, lin * dt, ang * dt)
-    }
-
-    /// legged_gym's terms that Table I lacks (torques, feet air time, collisions, soft joint limits),
-    /// weighted, without the dt factor; each is skipped when its weight is zero.
-    fn legged_gym_terms(&mut self, shared: &EnvShared) -> f32 {
-        let weights = &shared.config.rewards;
-        let physics_dt = shared.config.sim.dt;
-        let mut total = 0.0;
-        if weights.torques != 0.0 {
-            total += weights.torques * rewards::torques(&self.torques);
-        }
-        if weights.dof_pos_limits != 0.0 {
-            total += weights.dof_pos_limits * rewards::dof_pos_limits(&self.q, &shared.soft_limits);
-        }
-        if weights.collision != 0.0 {
-            let touching = shared
-                .collision_links
-                .iter()
-                .filter(|link| self.world.link_contact_force(**link, physics_dt) > 0.1)
-                .count();
-            total += weights.collision * touching as f32;
-        }
-        if weights.feet_air_time != 0.0 {
-            let forces = self.world.foot_contact_forces(physics_dt);
-            let contacts = forces.map(|force| force > 1.0);
-            let command = [self.commands[0], self.commands[1]];
-            let air = rewards::feet_air_time(
-                &mut self.feet_air_time,
-                &mut self.last_foot_contacts,
-                contacts,
-                command,
-                shared.config.policy_dt(),
-            );
-            total += weights.feet_air_time * air;
-        }
-        total
-    }
-
-    fn feet_in_base_frame(&self, base: &BaseState) -> ([f32; 4], [f32; 4]) {
-        let (positions, velocities) = self.world.foot_kinematics();
-        let inverse = base.rotation.inverse();
-        let mut z = [0.0; 4];
-        let mut speed = [0.0; 4];
-        for foot in 0..4 {
-            z[foot] = (inverse * (positions[foot] - base.position)).z;
-            let relative = inverse * (velocities[foot] - base.linear_velocity);
-            speed[foot] = (relative.x * relative.x + relative.y * relative.y).sqrt();
-        }
-        (z, speed)
-    }
-
     fn write_observations(
         &mut self,
         shared: &EnvShared,
@@ -599,130 +499,10 @@ impl Env {
         let kinematics = self.kinematics(shared);
         self.write_observations(shared, &kinematics, out, true);
     }
-
-    /// One policy step with the raw nominal actions (and residual actions in stage 2).
-    pub fn step(
-        &mut self,
-        shared: &EnvShared,
-        nominal: &[f32],
-        residual: Option<&[f32]>,
-        mut out: EnvSlices,
-        reports: &mut Vec<EpisodeReport>,
-    ) {
-        let config = &shared.config;
-        let clip = config.control.clip_actions;
-        self.last_last_actions = self.last_actions;
-        self.last_actions = self.actions;
-        for (action, value) in self.actions.iter_mut().zip(nominal) {
-            *action = value.clamp(-clip, clip);
-        }
-        self.last_last_residual = self.last_residual;
-        self.last_residual = self.residual_actions;
-        match residual {
-            Some(values) => {
-                for (action, value) in self.residual_actions.iter_mut().zip(values) {
-                    *action = value.clamp(-clip, clip);
-                }
-            }
-            None => self.residual_actions = [0.0; NUM_JOINTS],
-        }
-        self.simulate(shared);
-        self.episode_step += 1;
-        self.steps_since_push += 1;
-
-        let kinematics = self.kinematics(shared);
-        let planar_speed = kinematics.base.linear_velocity.x.hypot(kinematics.base.linear_velocity.y);
-        let episode_time = self.episode_step as f32 * config.policy_dt();
-        self.thermal.advance(&shared.thermal_model, planar_speed, episode_time);
-        let blow_up = self.blown_up(&kinematics);
-        let tilt = (-kinematics.gravity[2]).clamp(-1.0, 1.0).acos();
-        let reason = if blow_up {
-            Some(EndReason::BlowUp)
-        } else if config.termination.base_contact && self.world.trunk_in_contact() {
-            Some(EndReason::BaseContact)
-        } else if shared.termination_links.iter().any(|link| self.world.link_contact_force(*link, config.sim.dt) > 1.0)
-        {
-            Some(EndReason::LinkContact)
-        } else if tilt > config.termination.max_tilt_rad {
-            Some(EndReason::Tilt)
-        } else if self.episode_step >= config.max_episode_steps() {
-            Some(EndReason::TimeOut)
-        } else {
-            None
-        };
-        let terminated = matches!(reason, Some(EndReason::BaseContact | EndReason::LinkContact | EndReason::Tilt));
-        let (reward, lin, ang) = if blow_up { (0.0, 0.0, 0.0) } else { self.reward(shared, &kinematics, terminated) };
-        *out.reward = reward;
-        self.sums.steps += 1;
-        self.sums.tracking_lin_vel += lin;
-        self.sums.tracking_ang_vel += ang;
-        self.sums.total += reward;
-        self.sums.command_speed += (self.commands[0].powi(2) + self.commands[1].powi(2)).sqrt();
-
-        let Some(reason) = reason else {
-            *out.done = 0;
-            *out.time_out = 0;
-            self.timers(shared);
-            self.write_observations(shared, &kinematics, &mut out, false);
-            return;
-        };
-        *out.done = 1;
-        *out.time_out = u8::from(reason == EndReason::TimeOut);
-        let position = kinematics.base.position;
-        reports.push(EpisodeReport {
-            env_id: self.id,
-            length_steps: self.episode_step,
-            distance_m: if blow_up {
-                0.0
-            } else {
-                ((position.x - self.spawn_xy[0]).powi(2) + (position.y - self.spawn_xy[1]).powi(2)).sqrt()
-            },
-            mean_command_speed: self.sums.command_speed / self.sums.steps.max(1) as f32,
-            tracking_lin_vel_sum: self.sums.tracking_lin_vel,
-            tracking_ang_vel_sum: self.sums.tracking_ang_vel,
-            return_sum: self.sums.total,
-            reason,
-            terrain_level: self.level,
-            terrain_column: self.column,
-            first_overheat: self.thermal.first_overheat,
-            peak_motor_temperature_c: self.thermal.peak_c,
-        });
-        if blow_up {
-            self.blow_ups += 1;
-        } else {
-            // The terminal critic observation, for time-out bootstrapping and the HIM target.
-            self.write_observations(shared, &kinematics, &mut out, false);
-            out.terminal_critic.copy_from_slice(out.critic);
-            out.terminal_history.copy_from_slice(out.history);
-        }
-        self.reset(shared);
-        self.observe_reset(shared, &mut out);
-        if blow_up {
-            out.terminal_critic.copy_from_slice(out.critic);
-            out.terminal_history.copy_from_slice(out.history);
-        }
-    }
-
-    fn timers(&mut self, shared: &EnvShared) {
-        let config = &shared.config;
-        let dt = config.policy_dt();
-        let resample_steps = (config.commands.resample_interval_s / dt).round().max(1.0) as u32;
-        if self.episode_step % resample_steps == 0 {
-            self.sample_commands(shared);
-        }
-        let randomization = &config.randomization;
-        let push_steps = (randomization.push_interval_s / dt).round().max(1.0) as u32;
-        if randomization.pushes && self.steps_since_push >= push_steps {
-            self.steps_since_push = 0;
-            let speed = randomization.push_velocity;
-            let push = [sample(&mut self.rng, [-speed, speed]), sample(&mut self.rng, [-speed, speed])];
-            self.world.push_base(push);
-        }
-    }
 }
 
 /// Uniform sample in [low, high] (returns low when the range is empty).
-fn sample(rng: &mut ChaCha8Rng, range: [f32; 2]) -> f32 {
+pub(crate) fn sample(rng: &mut ChaCha8Rng, range: [f32; 2]) -> f32 {
     if range[1] <= range[0] {
         return range[0];
     }

@@ -1,0 +1,142 @@
+//! One policy step of an env: the actions in, physics and the thermal model, the termination
+//! rules, the reward, and at an episode's end its report and the reset.
+
+use super::{sample, EndReason, Env, EnvShared, EnvSlices, EpisodeReport, Kinematics, NUM_JOINTS};
+
+impl Env {
+    /// One policy step with the raw nominal actions (and residual actions in stage 2).
+    pub fn step(
+        &mut self,
+        shared: &EnvShared,
+        nominal: &[f32],
+        residual: Option<&[f32]>,
+        mut out: EnvSlices,
+        reports: &mut Vec<EpisodeReport>,
+    ) {
+        self.apply_actions(shared.config.control.clip_actions, nominal, residual);
+        self.simulate(shared);
+        self.episode_step += 1;
+        self.steps_since_push += 1;
+        let config = &shared.config;
+        let kinematics = self.kinematics(shared);
+        let planar_speed = kinematics.base.linear_velocity.x.hypot(kinematics.base.linear_velocity.y);
+        let episode_time = self.episode_step as f32 * config.policy_dt();
+        self.thermal.advance(&shared.thermal_model, planar_speed, episode_time);
+        let blow_up = self.blown_up(&kinematics);
+        let reason = self.termination(shared, &kinematics, blow_up);
+        let terminated = matches!(reason, Some(EndReason::BaseContact | EndReason::LinkContact | EndReason::Tilt));
+        let (reward, lin, ang) = if blow_up { (0.0, 0.0, 0.0) } else { self.reward(shared, &kinematics, terminated) };
+        *out.reward = reward;
+        self.sums.steps += 1;
+        self.sums.tracking_lin_vel += lin;
+        self.sums.tracking_ang_vel += ang;
+        self.sums.total += reward;
+        self.sums.command_speed += (self.commands[0].powi(2) + self.commands[1].powi(2)).sqrt();
+
+        let Some(reason) = reason else {
+            *out.done = 0;
+            *out.time_out = 0;
+            self.timers(shared);
+            self.write_observations(shared, &kinematics, &mut out, false);
+            return;
+        };
+        *out.done = 1;
+        *out.time_out = u8::from(reason == EndReason::TimeOut);
+        reports.push(self.episode_report(&kinematics, reason, blow_up));
+        if blow_up {
+            self.blow_ups += 1;
+        } else {
+            // The terminal critic observation, for time-out bootstrapping and the HIM target.
+            self.write_observations(shared, &kinematics, &mut out, false);
+            out.terminal_critic.copy_from_slice(out.critic);
+            out.terminal_history.copy_from_slice(out.history);
+        }
+        self.reset(shared);
+        self.observe_reset(shared, &mut out);
+        if blow_up {
+            out.terminal_critic.copy_from_slice(out.critic);
+            out.terminal_history.copy_from_slice(out.history);
+        }
+    }
+
+    /// Shifts the action histories and takes the new actions, each clipped to `clip` (the residual
+    /// ones zero outside stage 2).
+    fn apply_actions(&mut self, clip: f32, nominal: &[f32], residual: Option<&[f32]>) {
+        self.last_last_actions = self.last_actions;
+        self.last_actions = self.actions;
+        for (action, value) in self.actions.iter_mut().zip(nominal) {
+            *action = value.clamp(-clip, clip);
+        }
+        self.last_last_residual = self.last_residual;
+        self.last_residual = self.residual_actions;
+        match residual {
+            Some(values) => {
+                for (action, value) in self.residual_actions.iter_mut().zip(values) {
+                    *action = value.clamp(-clip, clip);
+                }
+            }
+            None => self.residual_actions = [0.0; NUM_JOINTS],
+        }
+    }
+
+    /// Why the episode ends after this step, if it does: a blow-up, the trunk or a termination link
+    /// touching, the tilt limit, or the time-out.
+    fn termination(&self, shared: &EnvShared, kinematics: &Kinematics, blow_up: bool) -> Option<EndReason> {
+        let config = &shared.config;
+        let tilt = (-kinematics.gravity[2]).clamp(-1.0, 1.0).acos();
+        if blow_up {
+            Some(EndReason::BlowUp)
+        } else if config.termination.base_contact && self.world.trunk_in_contact() {
+            Some(EndReason::BaseContact)
+        } else if shared.termination_links.iter().any(|link| self.world.link_contact_force(*link, config.sim.dt) > 1.0)
+        {
+            Some(EndReason::LinkContact)
+        } else if tilt > config.termination.max_tilt_rad {
+            Some(EndReason::Tilt)
+        } else if self.episode_step >= config.max_episode_steps() {
+            Some(EndReason::TimeOut)
+        } else {
+            None
+        }
+    }
+
+    /// The report of the episode that ends with `reason` (distance 0 after a blow-up).
+    fn episode_report(&self, kinematics: &Kinematics, reason: EndReason, blow_up: bool) -> EpisodeReport {
+        let position = kinematics.base.position;
+        EpisodeReport {
+            env_id: self.id,
+            length_steps: self.episode_step,
+            distance_m: if blow_up {
+                0.0
+            } else {
+                ((position.x - self.spawn_xy[0]).powi(2) + (position.y - self.spawn_xy[1]).powi(2)).sqrt()
+            },
+            mean_command_speed: self.sums.command_speed / self.sums.steps.max(1) as f32,
+            tracking_lin_vel_sum: self.sums.tracking_lin_vel,
+            tracking_ang_vel_sum: self.sums.tracking_ang_vel,
+            return_sum: self.sums.total,
+            reason,
+            terrain_level: self.level,
+            terrain_column: self.column,
+            first_overheat: self.thermal.first_overheat,
+            peak_motor_temperature_c: self.thermal.peak_c,
+        }
+    }
+
+    fn timers(&mut self, shared: &EnvShared) {
+        let config = &shared.config;
+        let dt = config.policy_dt();
+        let resample_steps = (config.commands.resample_interval_s / dt).round().max(1.0) as u32;
+        if self.episode_step % resample_steps == 0 {
+            self.sample_commands(shared);
+        }
+        let randomization = &config.randomization;
+        let push_steps = (randomization.push_interval_s / dt).round().max(1.0) as u32;
+        if randomization.pushes && self.steps_since_push >= push_steps {
+            self.steps_since_push = 0;
+            let speed = randomization.push_velocity;
+            let push = [sample(&mut self.rng, [-speed, speed]), sample(&mut self.rng, [-speed, speed])];
+            self.world.push_base(push);
+        }
+    }
+}
