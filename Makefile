@@ -7,7 +7,7 @@ PYTHON ?= python3
 TORCH_VERSION := 2.11.0
 TORCH_CACHE ?= $(HOME)/.cache/thermoloco/torch-$(TORCH_VERSION)
 
-.PHONY: setup train test test-unit test-slow test-cluster bench bench-ppo demo fmt clippy
+.PHONY: setup train test test-unit test-slow test-cluster bench bench-ppo demo fmt lint clippy
 
 ## libtorch for tch 0.24: torch==2.11.0 from PyPI (the CUDA 13.0 build; CPU by default), installed
 ## once per machine into $(TORCH_CACHE) and reused by every clone.
@@ -70,5 +70,11 @@ bench-ppo: setup $(BENCH_VENV)/bin/python
 fmt:
 	$(CARGO) fmt --all
 
-clippy:
-	$(CARGO) clippy --workspace --all-targets
+## Lints: formatting, then clippy with every warning an error (missing_docs on public items is one,
+## through [workspace.lints]).
+lint: setup
+	$(CARGO) fmt --all -- --check
+	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
+
+clippy: setup
+	$(CARGO) clippy --release --workspace --all-targets -- -D warnings

@@ -58,7 +58,7 @@ fn residual_observation_carries_temperatures_and_the_last_residual_action() {
 #[test]
 fn mtp_frames_and_histories_include_temperatures() {
     let mut envs = VecEnv::new(stage_config(Stage::Mtp), 1).unwrap();
-    let buffers = envs.step(&vec![0.0; 4 * 12], None).unwrap();
+    let buffers = envs.step(&[0.0; 4 * 12], None).unwrap();
     assert_eq!(buffers.frames.len(), 4 * 57);
     assert_eq!(buffers.histories.len(), 4 * 342);
     assert_eq!(buffers.critic.len(), 4 * 250);

@@ -82,10 +82,9 @@ impl ActingPolicy {
             field: "frozen",
             reason: "the residual stage needs the frozen nominal policy".into(),
         })?;
-        let (latent_offset, _) = layout.actor_block("latent").ok_or(ActorError::BadReply {
-            field: "stage",
-            reason: "the residual layout has no latent block".into(),
-        })?;
+        let (latent_offset, _) = layout
+            .actor_block("latent")
+            .ok_or(ActorError::BadReply { field: "stage", reason: "the residual layout has no latent block".into() })?;
         let residual =
             ResidualPolicy::from_tensors(nominal, layout.actor_size, latent_offset, residual_hidden, tensors)?;
         Ok(ActingPolicy::Residual(residual))

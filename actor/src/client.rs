@@ -16,9 +16,9 @@ use tonic::metadata::MetadataValue;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 
+use crate::acting::ActingPolicy;
 use crate::error::{ActorError, Result};
 use crate::mlp::{NamedTensors, Tensor};
-use crate::acting::ActingPolicy;
 use crate::policy::{NominalPolicy, PolicyShape};
 use crate::rollout::{Rollout, RolloutWorker};
 use crate::wire::{self, ChunkHeader};

@@ -9,7 +9,7 @@ pub mod policy;
 pub mod rollout;
 pub mod wire;
 
-pub use acting::{ActingPolicy, Acted};
+pub use acting::{Acted, ActingPolicy};
 pub use error::{ActorError, Result};
 pub use mlp::{Mlp, NamedTensors, Tensor};
 pub use policy::{NominalPolicy, PolicyShape, ResidualOutput, ResidualPolicy};

@@ -6,8 +6,8 @@ use rand_distr::{Distribution, StandardNormal};
 use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_envs::{EpisodeReport, VecEnv};
 
-use crate::error::Result;
 use crate::acting::{fill_latent, ActingPolicy};
+use crate::error::Result;
 use crate::policy::gaussian_log_prob;
 
 /// One rollout of `steps` policy steps of `envs` envs, time-major ([T, N, ...]) flat buffers.

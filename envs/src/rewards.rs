@@ -104,7 +104,6 @@ pub fn smoothness(action: &[f32], last_action: &[f32], last_last_action: &[f32])
         .sum()
 }
 
-
 /// Everything Table I needs about one step, base-frame quantities in SI units.
 pub struct StepQuantities<'a> {
     /// Velocity command (vx, vy, yaw rate).

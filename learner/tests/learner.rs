@@ -167,8 +167,8 @@ fn residual_stage_starts_from_the_nominal_behaviour_and_matches_tch() {
 
 #[test]
 fn calibration_drives_a_residual_checkpoint_on_its_frozen_nominal() {
-    use thermoloco_envs::calibration::{self, CalibrationScenario};
     use thermoloco_actor::ActingPolicy;
+    use thermoloco_envs::calibration::{self, CalibrationScenario};
     use thermoloco_eval::{load_trained, PolicyDriver};
     use thermoloco_train::runner::StageNetworks;
     // Noise-free observations (the walking check reads the trained config's), so that the runs below
@@ -234,8 +234,7 @@ fn the_walking_check_fails_an_untrained_policy() {
     let run_dir = scratch("walk");
     let mut runner = Runner::new(smoke(run_dir.clone()), None).unwrap();
     runner.learn(1, |_| {}).unwrap();
-    let (policy, trained) =
-        thermoloco_eval::load_trained(&checkpoint::folder(&run_dir).join("iter_0000001")).unwrap();
+    let (policy, trained) = thermoloco_eval::load_trained(&checkpoint::folder(&run_dir).join("iter_0000001")).unwrap();
     let check = thermoloco_eval::WalkCheck { robots: 4, duration_s: 4.0, ..Default::default() };
     let report = thermoloco_eval::walk(&policy, &trained, &check).unwrap();
     assert!(report.mean_speed_error.is_finite() && (0.0..=1.0).contains(&report.upright_fraction));

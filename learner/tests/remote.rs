@@ -13,12 +13,12 @@ use thermoloco_actor::policy::gaussian_log_prob;
 use thermoloco_actor::wire::{self, ChunkHeader};
 use thermoloco_actor::{ActingPolicy, RolloutWorker};
 use thermoloco_envs::{EnvConfig, VecEnv};
+use thermoloco_proto::v1::learner_client::LearnerClient;
+use thermoloco_proto::v1::{HeartbeatRequest, RegisterRequest, RolloutChunk};
 use thermoloco_service::assemble::{self, Part};
 use thermoloco_service::chunk::{self, ChunkData, ChunkShape};
 use thermoloco_service::{server as service, Hub, HubSlot, RemoteSource};
 use thermoloco_train::{Runner, TrainConfig};
-use thermoloco_proto::v1::learner_client::LearnerClient;
-use thermoloco_proto::v1::{HeartbeatRequest, RegisterRequest, RolloutChunk};
 
 mod common;
 use common::smoke;
@@ -278,7 +278,8 @@ fn training_runs_through_the_real_service_with_an_actor() {
         tls: None,
     };
     let actor = server.runtime.spawn(client::run(options, stopped));
-    let mut runner = Runner::with_source(config.clone(), None, Box::new(RemoteSource { hub: server.hub.clone() })).unwrap();
+    let mut runner =
+        Runner::with_source(config.clone(), None, Box::new(RemoteSource { hub: server.hub.clone() })).unwrap();
     for _ in 0..3 {
         let log = runner.iterate().unwrap();
         assert_eq!(log.gather.actors, 1);

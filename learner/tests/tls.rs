@@ -6,10 +6,10 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use thermoloco_actor::client::{self, ActorOptions, ClientTls};
+use thermoloco_proto::v1::RegisterRequest;
 use thermoloco_service::server::{self as service, ServerTls};
 use thermoloco_service::{Hub, HubSlot, RemoteSource};
 use thermoloco_train::Runner;
-use thermoloco_proto::v1::RegisterRequest;
 
 mod common;
 use common::smoke;

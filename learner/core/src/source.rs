@@ -79,7 +79,12 @@ pub struct LocalSource {
 impl LocalSource {
     /// A source over `worker`, acting with policies of `shape` (stage 2: residuals of
     /// `residual_hidden` on a frozen nominal of `frozen_shape`).
-    pub fn new(worker: RolloutWorker, shape: PolicyShape, residual_hidden: Vec<usize>, frozen_shape: PolicyShape) -> Self {
+    pub fn new(
+        worker: RolloutWorker,
+        shape: PolicyShape,
+        residual_hidden: Vec<usize>,
+        frozen_shape: PolicyShape,
+    ) -> Self {
         Self { worker, shape, residual_hidden, frozen_shape }
     }
 

@@ -13,9 +13,9 @@ use thermoloco_actor::Rollout;
 use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_proto::v1::{RegisterRequest, RolloutChunk};
 
-use thermoloco_core::TrainConfig;
-use crate::{RemoteError, Result};
 use crate::{assemble, server, Hub, HubSlot, Published};
+use crate::{RemoteError, Result};
+use thermoloco_core::TrainConfig;
 
 /// What the ingestion benchmark measured.
 #[derive(Debug, Clone, Serialize)]
@@ -80,7 +80,8 @@ pub fn run(config: &TrainConfig, actors: usize, envs_per_actor: usize, rounds: u
     let mut senders = Vec::new();
     let mut bytes_per_round = 0;
     for index in 0..actors {
-        let mut client = runtime.block_on(client::connect(&url, "bench", 64 << 20)).map_err(|error| transport(&error))?;
+        let mut client =
+            runtime.block_on(client::connect(&url, "bench", 64 << 20)).map_err(|error| transport(&error))?;
         let request = RegisterRequest {
             actor_name: format!("synthetic-{index}"),
             build_version: env!("CARGO_PKG_VERSION").into(),

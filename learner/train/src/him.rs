@@ -4,6 +4,8 @@
 use tch::{Kind, Tensor};
 
 /// Sinkhorn-Knopp on scores [B, K] (eps, iterations); returns assignments [B, K] whose rows sum to 1.
+// `q = q / total` keeps the out-of-place division of the reference implementation.
+#[allow(clippy::assign_op_pattern)]
 pub fn sinkhorn(scores: &Tensor, epsilon: f64, iterations: usize) -> Tensor {
     tch::no_grad(|| {
         let mut q = (scores / epsilon).exp().transpose(0, 1);

@@ -4,9 +4,9 @@
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use thermoloco_core::config::{HimConfig, PpoConfig};
 use tch::nn::Module;
 use tch::{Kind, Tensor};
+use thermoloco_core::config::{HimConfig, PpoConfig};
 
 use tch::Device;
 use thermoloco_actor::Rollout;
@@ -323,7 +323,7 @@ impl Ppo {
         tch::no_grad(|| {
             let normalised = normalise(&networks.prototypes);
             let mut prototypes = networks.prototypes.shallow_clone();
-            let _ = prototypes.copy_(&normalised);
+            prototypes.copy_(&normalised);
         });
         let (velocity, latent) = networks.encode(&histories);
         let target_latent = normalise(&networks.target.forward(&target_input));

@@ -37,7 +37,7 @@ fn copy_into(target: &Tensor, source: &PlainTensor, name: &str) -> Result<()> {
     let values = Tensor::from_slice(&source.values).view(target.size().as_slice()).to_device(target.device());
     tch::no_grad(|| {
         let mut destination = target.shallow_clone();
-        let _ = destination.copy_(&values);
+        destination.copy_(&values);
     });
     Ok(())
 }

@@ -9,14 +9,11 @@ use thermoloco_envs::{EnvConfig, Stage};
 
 use thermoloco_envs::checks::{at_least_one, layers, positive};
 
-
 use crate::error::{invalid, CoreError, Result};
 
 mod sections;
 
-pub use sections::{
-    BudgetConfig, CurriculumConfig, HimConfig, NetworkConfig, PpoConfig, RemoteConfig, ResidualConfig,
-};
+pub use sections::{BudgetConfig, CurriculumConfig, HimConfig, NetworkConfig, PpoConfig, RemoteConfig, ResidualConfig};
 
 /// Memory a run needs besides the networks (`thermoloco config check`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

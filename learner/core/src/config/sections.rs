@@ -249,7 +249,10 @@ impl RemoteConfig {
         }
         at_least_one("remote.max_actors", self.max_actors)?;
         if self.max_message_bytes < 64 * 1024 {
-            return Err(invalid("remote.max_message_bytes", format!("must be at least 64 KiB, got {}", self.max_message_bytes)));
+            return Err(invalid(
+                "remote.max_message_bytes",
+                format!("must be at least 64 KiB, got {}", self.max_message_bytes),
+            ));
         }
         if self.max_buffered_bytes < self.max_message_bytes {
             return Err(invalid("remote.max_buffered_bytes", "must be at least remote.max_message_bytes"));
@@ -303,4 +306,3 @@ impl Default for BudgetConfig {
         }
     }
 }
-

@@ -13,9 +13,9 @@ use serde::Serialize;
 use tch::{Device, Kind, Tensor};
 use thermoloco_envs::{ObservationLayout, Stage};
 
-use thermoloco_core::TrainConfig;
 use crate::networks::{NetworkSizes, NominalNetworks};
 use crate::ppo::{Batch, EstimatorColumns, Ppo};
+use thermoloco_core::TrainConfig;
 
 /// One measured batch size.
 #[derive(Debug, Clone, Serialize)]

@@ -32,9 +32,8 @@ fn torch_site() -> Option<PathBuf> {
 pub fn samples_per_s(python: &str, envs: usize, steps_per_env: usize, threads: i32) -> Result<f64> {
     let script = std::env::temp_dir().join(format!("thermoloco-rsl-rl-{}.py", std::process::id()));
     std::fs::write(&script, SCRIPT).map_err(|source| LearnerError::Io { path: script.clone(), source })?;
-    let site = torch_site().ok_or_else(|| {
-        failed("cannot find the torch wheel: run `make setup` or set THERMOLOCO_TORCH_SITE")
-    })?;
+    let site = torch_site()
+        .ok_or_else(|| failed("cannot find the torch wheel: run `make setup` or set THERMOLOCO_TORCH_SITE"))?;
     let output = std::process::Command::new(python)
         .arg(&script)
         .args(["--envs", &envs.to_string(), "--steps", &steps_per_env.to_string(), "--threads", &threads.to_string()])

@@ -9,8 +9,8 @@ use metrics::{counter, gauge};
 use metrics_exporter_prometheus::PrometheusBuilder;
 
 use crate::error::{LearnerError, Result};
-use thermoloco_service::HubMetrics;
 use crate::metrics::IterationLog;
+use thermoloco_service::HubMetrics;
 
 /// Installs the process-wide Prometheus recorder and returns the future that serves its scrape
 /// endpoint on `address` (any path answers); spawn it on a tokio runtime. Must be called from
