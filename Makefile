@@ -71,10 +71,15 @@ fmt:
 	$(CARGO) fmt --all
 
 ## Lints: formatting, then clippy with every warning an error (missing_docs on public items is one,
-## through [workspace.lints]).
+## through [workspace.lints]), then that the crates an evaluator or actor builds from link no libtorch.
 lint: setup
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
+	@for crate in thermoloco-core thermoloco-eval thermoloco-service thermoloco-actor; do \
+		if $(CARGO) tree -p $$crate -e normal,build --prefix none | grep -qE '^(tch|torch-sys) '; then \
+			echo "$$crate must not depend on libtorch"; exit 1; \
+		fi; \
+	done; echo "core, eval, service and actor link no libtorch"
 
 clippy: setup
 	$(CARGO) clippy --release --workspace --all-targets -- -D warnings

@@ -10,6 +10,9 @@ use crate::acting::{fill_latent, ActingPolicy};
 use crate::error::Result;
 use crate::policy::gaussian_log_prob;
 
+/// Salt of the action-noise stream's seed.
+const ACTION_NOISE_SALT: u64 = 0x5eed_ac70;
+
 /// One rollout of `steps` policy steps of `envs` envs, time-major ([T, N, ...]) flat buffers.
 #[derive(Debug, Clone, Default)]
 pub struct Rollout {
@@ -54,7 +57,7 @@ pub struct RolloutWorker {
 impl RolloutWorker {
     /// A worker over `envs` with action noise seeded by `seed`.
     pub fn new(envs: VecEnv, seed: u64) -> Self {
-        Self { envs, rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_ac70) }
+        Self { envs, rng: ChaCha8Rng::seed_from_u64(seed ^ ACTION_NOISE_SALT) }
     }
 
     /// Actions around `means` [N, 12] with `std` (the means themselves when `deterministic`); pushes
@@ -76,7 +79,7 @@ impl RolloutWorker {
     /// Restarts the action-noise stream from `seed` (the learner reseeds per iteration, so that a
     /// resumed run draws the same noise as a straight one).
     pub fn reseed(&mut self, seed: u64) {
-        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_ac70);
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ ACTION_NOISE_SALT);
     }
 
     /// Collects `steps` policy steps with `policy`; `deterministic` acts with the means

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use safetensors::tensor::{Dtype, TensorView};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
+use thermoloco_actor::acting::{self, NET_PREFIX};
 use thermoloco_actor::Tensor as PlainTensor;
 
 use crate::config::TrainConfig;
@@ -200,14 +201,14 @@ pub fn from_parts(path: &Path, meta_bytes: &[u8], weights: &[u8]) -> Result<Chec
 /// training heads or optimiser moments) to `out` as a checkpoint folder that `load` reads: what is
 /// shipped as a default policy.
 pub fn export_policy(source: &Checkpoint, out: &Path) -> Result<PathBuf> {
-    let keep = |name: &str| name.strip_prefix("net.").is_some_and(thermoloco_actor::acting::is_acting_variable);
+    let keep = |name: &str| name.strip_prefix(NET_PREFIX).is_some_and(acting::is_acting_variable);
     let tensors: BTreeMap<String, PlainTensor> = source
         .tensors
         .iter()
         .filter(|(name, _)| keep(name))
         .map(|(name, tensor)| (name.clone(), tensor.clone()))
         .collect();
-    if !tensors.keys().any(|name| name.starts_with("net.actor.")) {
+    if !tensors.keys().any(|name| name.strip_prefix(NET_PREFIX).is_some_and(|name| name.starts_with("actor."))) {
         return Err(bad(&source.path, "no actor tensors: not a nominal checkpoint"));
     }
     fs::create_dir_all(out).map_err(io_error(out))?;

@@ -109,7 +109,7 @@ pub fn run(config: &TrainConfig, actors: usize, envs_per_actor: usize, rounds: u
             return Err(RemoteError::Transport(format!("only {} of {actors} rollouts arrived", gathered.parts.len())));
         }
         let _rollout = hub.with_continuations(|continuations| {
-            assemble::assemble(&gathered.parts, &layout, &[1.0; 12], continuations)
+            assemble::assemble(&gathered.parts, &layout, &[1.0; NUM_JOINTS], continuations)
         });
     }
     let elapsed = started.elapsed().as_secs_f64();

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use tch::Tensor;
 use thermoloco_actor::Tensor as PlainTensor;
 
-use thermoloco_actor::acting::is_acting_variable;
+use thermoloco_actor::acting::{is_acting_variable, NET_PREFIX};
 
 use crate::error::{LearnerError, Result};
 use crate::networks::{to_plain, ActorCritic};
@@ -15,7 +15,7 @@ use crate::ppo::Ppo;
 pub fn collect(networks: &dyn ActorCritic, ppo: &Ppo) -> BTreeMap<String, PlainTensor> {
     let mut tensors = BTreeMap::new();
     for (name, tensor) in networks.variables() {
-        tensors.insert(format!("net.{name}"), to_plain(&tensor));
+        tensors.insert(format!("{NET_PREFIX}{name}"), to_plain(&tensor));
     }
     for (group, optimiser) in [("policy", &ppo.policy_optimiser), ("estimator", &ppo.estimator_optimiser)] {
         for (index, name) in optimiser.names.iter().enumerate() {
@@ -51,7 +51,7 @@ fn fetch<'a>(tensors: &'a BTreeMap<String, PlainTensor>, name: &str) -> Result<&
 /// Restores every network parameter; a missing or misshapen tensor is named.
 pub fn restore_networks(networks: &dyn ActorCritic, tensors: &BTreeMap<String, PlainTensor>) -> Result<()> {
     for (name, tensor) in networks.variables() {
-        copy_into(&tensor, fetch(tensors, &format!("net.{name}"))?, &name)?;
+        copy_into(&tensor, fetch(tensors, &format!("{NET_PREFIX}{name}"))?, &name)?;
     }
     Ok(())
 }
@@ -64,7 +64,7 @@ pub fn restore_networks(networks: &dyn ActorCritic, tensors: &BTreeMap<String, P
 pub fn initialise_networks(networks: &dyn ActorCritic, tensors: &BTreeMap<String, PlainTensor>) -> Result<usize> {
     let mut fresh = 0;
     for (name, tensor) in networks.variables() {
-        let key = format!("net.{name}");
+        let key = format!("{NET_PREFIX}{name}");
         if !tensors.contains_key(&key) && !is_acting_variable(&name) {
             fresh += 1;
             continue;

@@ -11,6 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tch::{Device, Kind, Tensor};
+use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_envs::{ObservationLayout, Stage};
 
 use crate::networks::{NetworkSizes, NominalNetworks};
@@ -44,10 +45,10 @@ fn synthetic_batch(size: i64, sizes: &NetworkSizes) -> Batch {
         histories: Tensor::randn([size, history], options),
         critic: Tensor::randn([size, critic], options),
         next_critic: Tensor::randn([size, critic], options),
-        actions: Tensor::randn([size, 12], options),
+        actions: Tensor::randn([size, NUM_JOINTS as i64], options),
         old_log_probs: Tensor::randn([size], options) - 15.0,
-        old_means: Tensor::randn([size, 12], options) * 0.1,
-        old_std: Tensor::ones([12], options),
+        old_means: Tensor::randn([size, NUM_JOINTS as i64], options) * 0.1,
+        old_std: Tensor::ones([NUM_JOINTS as i64], options),
         advantages: Tensor::randn([size], options),
         returns: Tensor::randn([size], options),
         values: Tensor::randn([size], options),

@@ -6,6 +6,7 @@
 use serde::Serialize;
 use thermoloco_actor::Rollout;
 use thermoloco_envs::config::ObservationConfig;
+use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_envs::{ObservationLayout, Stage};
 
 /// Lower edges of the temperature bins of [`ThermalStats::residual_rms_by_hottest`], C below the
@@ -41,7 +42,7 @@ pub fn thermal_stats(
     let residual = layout.stage == Stage::Residual;
     let (mut hottest_sum, mut over_limit) = (0.0f64, 0usize);
     let (mut squares, mut counts) = ([0.0f64; 3], [0usize; 3]);
-    for (row, means) in rollout.critic.chunks_exact(layout.critic_size).zip(rollout.means.chunks_exact(12)) {
+    for (row, means) in rollout.critic.chunks_exact(layout.critic_size).zip(rollout.means.chunks_exact(NUM_JOINTS)) {
         let hottest = row[offset..offset + size]
             .iter()
             .map(|scaled| scaled * observations.temperature_scale + observations.temperature_offset)
@@ -78,12 +79,12 @@ mod tests {
         let mut critic = vec![0.0f32; hottest.len() * layout.critic_size];
         for (row, temperature) in critic.chunks_exact_mut(layout.critic_size).zip(hottest) {
             // Every motor at 30 C except the third, the hottest.
-            for value in &mut row[offset..offset + 12] {
+            for value in &mut row[offset..offset + NUM_JOINTS] {
                 *value = (30.0 - observations.temperature_offset) / observations.temperature_scale;
             }
             row[offset + 2] = (temperature - observations.temperature_offset) / observations.temperature_scale;
         }
-        let means = residual_means.iter().flat_map(|value| [*value; 12]).collect();
+        let means = residual_means.iter().flat_map(|value| [*value; NUM_JOINTS]).collect();
         Rollout { steps: hottest.len(), envs: 1, critic, means, ..Rollout::default() }
     }
 
