@@ -291,7 +291,7 @@ impl RandomizationConfig {
     }
 }
 
-/// Observation scales and noise (legged_gym, FACTS.md section 2).
+/// Observation scales and noise (legged_gym's; each field's doc gives its value).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct ObservationConfig {

@@ -31,7 +31,8 @@ pub enum TerrainKind {
     SlopeCourse,
 }
 
-/// Terrain configuration (legged_gym numbers by default, FACTS.md section 2).
+/// Terrain configuration (legged_gym's numbers by default: 8 m tiles, 10 levels x 20 columns;
+/// each field's doc gives its default).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct TerrainConfig {

@@ -20,7 +20,7 @@ fn height_function_agrees_with_the_collision_heightfield() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut worst = 0.0f32;
     for _ in 0..2000 {
-        // Offset 1 mm from vertices (FACTS.md section 5: rays exactly at vertices can miss).
+        // Offset 1 mm from vertices (parry's heightfield ray casts exactly through a vertex can miss it).
         let x = rng.random_range(0.0..extent_x) + 0.001;
         let y = rng.random_range(0.0..extent_y) + 0.001;
         let ray = Ray::new(Vector::new(x, y, 10.0), Vector::new(0.0, 0.0, -1.0));

@@ -1,4 +1,5 @@
-//! tch networks: the asymmetric actor-critic and the HIM estimator (FACTS.md section 3).
+//! tch networks: the asymmetric actor-critic and the HIM estimator (HIMLoco's sizes: encoder
+//! history -> 128 -> 64 -> 3 + 16, actor and critic 512 -> 256 -> 128, ELU; 32 prototypes).
 
 use std::collections::BTreeMap;
 

@@ -38,7 +38,8 @@ impl Default for NetworkConfig {
     }
 }
 
-/// Curricula owned by the learner (legged_gym / HIMLoco rules, FACTS.md section 2).
+/// Curricula owned by the learner (legged_gym / HIMLoco rules: promotion past half a tile, demotion
+/// below half the commanded distance, vx widened when tracking reaches 80 % of its maximum).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct CurriculumConfig {
@@ -70,7 +71,7 @@ impl Default for CurriculumConfig {
     }
 }
 
-/// PPO hyper-parameters (rsl_rl / legged_gym defaults, FACTS.md section 2).
+/// PPO hyper-parameters (rsl_rl / legged_gym defaults; each field's doc gives its value).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct PpoConfig {
@@ -128,7 +129,7 @@ impl Default for PpoConfig {
     }
 }
 
-/// HIM estimator hyper-parameters (FACTS.md section 3).
+/// HIM estimator hyper-parameters (HIMLoco's; each field's doc gives its value).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct HimConfig {
