@@ -1,6 +1,8 @@
 //! The error type of the training crate.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use thermoloco_core::CoreError;
 
 /// What can go wrong while training.
 #[derive(Debug, thiserror::Error)]
@@ -8,31 +10,6 @@ pub enum LearnerError {
     /// A config, a checkpoint or a rollout source failed (names the field or path at fault).
     #[error(transparent)]
     Core(#[from] thermoloco_core::CoreError),
-    /// A setting of the training run itself is unusable; names it.
-    #[error("invalid config field `{field}`: {reason}")]
-    InvalidConfig {
-        /// Dotted field path.
-        field: String,
-        /// What is wrong.
-        reason: String,
-    },
-    /// A checkpoint's tensors do not fit the networks; names the tensor.
-    #[error("bad checkpoint {path}: {reason}")]
-    Checkpoint {
-        /// The checkpoint path or tensor name.
-        path: PathBuf,
-        /// What is wrong.
-        reason: String,
-    },
-    /// File I/O failed.
-    #[error("cannot access {path}: {source}")]
-    Io {
-        /// The path.
-        path: PathBuf,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
-    },
     /// libtorch failed.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
@@ -56,7 +33,17 @@ pub enum LearnerError {
 /// Shorthand result type of the training crate.
 pub type Result<T> = std::result::Result<T, LearnerError>;
 
-/// Builds an [`LearnerError::InvalidConfig`].
+/// A config field at fault (`thermoloco_core::CoreError::InvalidConfig`).
 pub fn invalid(field: &str, reason: impl Into<String>) -> LearnerError {
-    LearnerError::InvalidConfig { field: field.to_string(), reason: reason.into() }
+    LearnerError::Core(thermoloco_core::invalid(field, reason))
+}
+
+/// The error of a failed file operation on `path`, for `map_err`.
+pub fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> LearnerError + '_ {
+    move |source| LearnerError::Core(CoreError::Io { path: path.to_path_buf(), source })
+}
+
+/// A checkpoint tensor that does not fit the networks (`name` is the tensor).
+pub fn bad_tensor(name: &str, reason: impl Into<String>) -> LearnerError {
+    LearnerError::Core(CoreError::Checkpoint { path: PathBuf::from(name), reason: reason.into() })
 }

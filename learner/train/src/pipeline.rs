@@ -138,8 +138,7 @@ pub fn run_stage_with(
             "initialised the networks"
         );
     }
-    std::fs::create_dir_all(&runner.config.run_dir)
-        .map_err(|source| crate::LearnerError::Io { path: runner.config.run_dir.clone(), source })?;
+    std::fs::create_dir_all(&runner.config.run_dir).map_err(crate::error::io_error(&runner.config.run_dir))?;
     let log = MetricsLog::open(&runner.config.run_dir, runner.iteration)?;
     runner.record_metrics_to(MetricsRecorder::new(log, hub));
     let remaining = total.saturating_sub(runner.iteration);

@@ -7,7 +7,7 @@ use thermoloco_actor::Tensor as PlainTensor;
 
 use thermoloco_actor::acting::{is_acting_variable, NET_PREFIX};
 
-use crate::error::{LearnerError, Result};
+use crate::error::{bad_tensor, Result};
 use crate::networks::{to_plain, ActorCritic};
 use crate::ppo::Ppo;
 
@@ -29,10 +29,10 @@ pub fn collect(networks: &dyn ActorCritic, ppo: &Ppo) -> BTreeMap<String, PlainT
 fn copy_into(target: &Tensor, source: &PlainTensor, name: &str) -> Result<()> {
     let shape: Vec<usize> = target.size().iter().map(|value| *value as usize).collect();
     if shape != source.shape {
-        return Err(LearnerError::Checkpoint {
-            path: name.into(),
-            reason: format!("tensor `{name}` has shape {:?}, the network needs {shape:?}", source.shape),
-        });
+        return Err(bad_tensor(
+            name,
+            format!("tensor `{name}` has shape {:?}, the network needs {shape:?}", source.shape),
+        ));
     }
     let values = Tensor::from_slice(&source.values).view(target.size().as_slice()).to_device(target.device());
     tch::no_grad(|| {
@@ -43,9 +43,7 @@ fn copy_into(target: &Tensor, source: &PlainTensor, name: &str) -> Result<()> {
 }
 
 fn fetch<'a>(tensors: &'a BTreeMap<String, PlainTensor>, name: &str) -> Result<&'a PlainTensor> {
-    tensors
-        .get(name)
-        .ok_or_else(|| LearnerError::Checkpoint { path: name.into(), reason: format!("tensor `{name}` is missing") })
+    tensors.get(name).ok_or_else(|| bad_tensor(name, format!("tensor `{name}` is missing")))
 }
 
 /// Restores every network parameter; a missing or misshapen tensor is named.

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use crate::error::{LearnerError, Result};
+use crate::error::{io_error, LearnerError, Result};
 
 /// The Python side: builds rsl_rl's actor-critic of the same sizes and times its update.
 const SCRIPT: &str = include_str!("../../bench/rsl_rl_ppo.py");
@@ -31,7 +31,7 @@ fn torch_site() -> Option<PathBuf> {
 /// `python`; returns its samples/s.
 pub fn samples_per_s(python: &str, envs: usize, steps_per_env: usize, threads: i32) -> Result<f64> {
     let script = std::env::temp_dir().join(format!("thermoloco-rsl-rl-{}.py", std::process::id()));
-    std::fs::write(&script, SCRIPT).map_err(|source| LearnerError::Io { path: script.clone(), source })?;
+    std::fs::write(&script, SCRIPT).map_err(io_error(&script))?;
     let site = torch_site()
         .ok_or_else(|| failed("cannot find the torch wheel: run `make setup` or set THERMOLOCO_TORCH_SITE"))?;
     let output = std::process::Command::new(python)

@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::error::{io_error as io_error_of, Result};
 use crate::metrics::IterationLog;
-use crate::{LearnerError, Result};
 
 /// The file name inside a run folder.
 pub const FILE_NAME: &str = "metrics.jsonl";
@@ -36,19 +36,18 @@ impl MetricsLog {
     /// beside it as `metrics.jsonl.before-resume` when anything is dropped.
     pub fn open(run_dir: &Path, iteration: usize) -> Result<Self> {
         let path = run_dir.join(FILE_NAME);
-        let io_error = |source| LearnerError::Io { path: path.clone(), source };
         if let Ok(text) = std::fs::read_to_string(&path) {
             let kept = lines_up_to(&text, iteration);
             if kept.len() < text.len() {
                 let backup = run_dir.join(format!("{FILE_NAME}.before-resume"));
-                std::fs::copy(&path, &backup).map_err(|source| LearnerError::Io { path: backup.clone(), source })?;
+                std::fs::copy(&path, &backup).map_err(io_error_of(&backup))?;
                 let partial = run_dir.join(format!("{FILE_NAME}.partial"));
-                std::fs::write(&partial, kept).map_err(|source| LearnerError::Io { path: partial.clone(), source })?;
-                std::fs::rename(&partial, &path).map_err(io_error)?;
+                std::fs::write(&partial, kept).map_err(io_error_of(&partial))?;
+                std::fs::rename(&partial, &path).map_err(io_error_of(&path))?;
                 tracing::info!(path = %path.display(), iteration, "dropped metrics lines past the resumed iteration");
             }
         }
-        let file = OpenOptions::new().create(true).append(true).open(&path).map_err(io_error)?;
+        let file = OpenOptions::new().create(true).append(true).open(&path).map_err(io_error_of(&path))?;
         Ok(Self { path, file })
     }
 
@@ -57,7 +56,7 @@ impl MetricsLog {
         let mut line = serde_json::to_string(log).expect("an iteration log serialises");
         line.push('\n');
         // One write of the whole line, so that a reader never sees it without its end.
-        self.file.write_all(line.as_bytes()).map_err(|source| LearnerError::Io { path: self.path.clone(), source })
+        self.file.write_all(line.as_bytes()).map_err(io_error_of(&self.path))
     }
 }
 
