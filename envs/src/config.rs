@@ -102,6 +102,7 @@ impl EnvConfig {
         if self.sim.decimation == 0 {
             return Err(invalid("sim.decimation", "must be at least 1"));
         }
+        crate::checks::at_least_one("sim.robots_per_world", self.sim.robots_per_world)?;
         if self.sim.solver_iterations == 0 {
             return Err(invalid("sim.solver_iterations", "must be at least 1"));
         }
@@ -168,11 +169,15 @@ pub struct SimConfig {
     pub solver_iterations: usize,
     /// Episode length, s (20, legged_gym).
     pub episode_length_s: f32,
+    /// Robots sharing one rapier world (they collide with the ground only); worlds step in
+    /// parallel (16: 1.46x flat and 1.18x rough per core against one robot per world, measured;
+    /// rapier SIMD-packs the joints of a world only from 64 joints on).
+    pub robots_per_world: usize,
 }
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self { dt: 0.005, decimation: 4, solver_iterations: 4, episode_length_s: 20.0 }
+        Self { dt: 0.005, decimation: 4, solver_iterations: 4, episode_length_s: 20.0, robots_per_world: 16 }
     }
 }
 

@@ -1,4 +1,11 @@
-//! One robot in its own rapier world: impulse joints, explicit PD torques, contact read-out.
+//! Robots in rapier worlds: impulse joints, explicit PD torques, contact read-out.
+//!
+//! A world holds the ground and one or more robots (`SimConfig::robots_per_world`), which collide
+//! with the ground only (collision groups), never with each other. Sharing a world lets rapier
+//! solve the joints of many robots together: it SIMD-packs a joint colour only from 64 joints on, so
+//! a lone 12-joint robot is always solved one joint at a time. [`Robot`] is one robot's handles and
+//! its read-outs and inputs, each taking the world it lives in; [`RobotWorld`] is a robot borrowed
+//! with its (locked) world, for tests and tools.
 //!
 //! Joint type: impulse joints driven by explicit torques (see ARCHITECTURE.md for the measurement
 //! that chose them over multibody joints). Every link frame is parallel to the trunk at q = 0, so a
@@ -26,9 +33,30 @@ pub struct BaseState {
     pub angular_velocity: Vector,
 }
 
-/// A robot and the ground in one rapier world.
-pub struct RobotWorld {
-    world: PhysicsWorld,
+/// A world shared by the robots of one group of envs; each env holds a clone of the handle and
+/// locks it only for tools and tests (stepping locks it once per group).
+pub type SharedWorld = std::sync::Arc<std::sync::Mutex<PhysicsWorld>>;
+
+/// Locks a shared world (a poisoned lock still holds a consistent world: nothing panics mid-step).
+pub fn lock(world: &SharedWorld) -> std::sync::MutexGuard<'_, PhysicsWorld> {
+    world.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// A rapier world with the ground in it and no robot yet.
+pub fn new_world(ground: ColliderBuilder, sim: &SimConfig) -> PhysicsWorld {
+    let mut world = PhysicsWorld::new();
+    world.gravity = Vector::new(0.0, 0.0, -9.81);
+    world.integration_parameters.dt = sim.dt;
+    world.integration_parameters.num_solver_iterations = sim.solver_iterations;
+    let ground_groups = InteractionGroups::new(GROUND_GROUP, ROBOT_GROUP, InteractionTestMode::And);
+    let ground_body = world.insert_body(RigidBodyBuilder::fixed());
+    world.insert_collider(ground.collision_groups(ground_groups), Some(ground_body));
+    world
+}
+
+/// One robot's bodies, joints and colliders in a world (handles; the world is passed to each call).
+#[derive(Debug, Clone)]
+pub struct Robot {
     base: RigidBodyHandle,
     links: Vec<RigidBodyHandle>,
     parents: Vec<Option<usize>>,
@@ -76,17 +104,9 @@ fn collider_for(shape: &ColliderShape) -> ColliderBuilder {
     builder.density(0.0).collision_groups(groups).friction_combine_rule(CoefficientCombineRule::Multiply)
 }
 
-impl RobotWorld {
-    /// Builds the world: ground from `ground`, robot in its default pose at the origin.
-    pub fn new(robot: &RobotDescription, ground: ColliderBuilder, sim: &SimConfig) -> Self {
-        let mut world = PhysicsWorld::new();
-        world.gravity = Vector::new(0.0, 0.0, -9.81);
-        world.integration_parameters.dt = sim.dt;
-        world.integration_parameters.num_solver_iterations = sim.solver_iterations;
-        let ground_groups = InteractionGroups::new(GROUND_GROUP, ROBOT_GROUP, InteractionTestMode::And);
-        let ground_body = world.insert_body(RigidBodyBuilder::fixed());
-        world.insert_collider(ground.collision_groups(ground_groups), Some(ground_body));
-
+impl Robot {
+    /// Inserts `robot` into `world` in its default pose at the origin.
+    pub fn insert(world: &mut PhysicsWorld, robot: &RobotDescription) -> Self {
         let base_mass = MassProperties::new(vec3(robot.base.com), robot.base.mass, vec3(robot.base.inertia));
         let base =
             world.insert_body(RigidBodyBuilder::dynamic().can_sleep(false).additional_mass_properties(base_mass));
@@ -138,8 +158,7 @@ impl RobotWorld {
             foot_links.push(link_index);
             foot_offsets.push(vec3(foot.offset));
         }
-        let mut robot_world = Self {
-            world,
+        let inserted = Self {
             base,
             links,
             parents,
@@ -155,14 +174,15 @@ impl RobotWorld {
             base_mass,
         };
         let q0 = robot.default_joint_positions();
-        robot_world.set_state(
+        inserted.set_state(
+            world,
             Vector::new(0.0, 0.0, robot.spawn_height),
             Rotation::IDENTITY,
             &q0,
             Vector::ZERO,
             Vector::ZERO,
         );
-        robot_world
+        inserted
     }
 
     /// Number of joints.
@@ -170,13 +190,21 @@ impl RobotWorld {
         self.links.len()
     }
 
-    fn rotation_of(&self, body: Option<usize>) -> Rotation {
+    fn rotation_of(&self, world: &PhysicsWorld, body: Option<usize>) -> Rotation {
         let handle = body.map_or(self.base, |index| self.links[index]);
-        *self.world.bodies[handle].rotation()
+        *world.bodies[handle].rotation()
     }
 
     /// Places the robot: base pose and velocity, joint positions (rad), joints at rest relative to the base.
-    pub fn set_state(&mut self, position: Vector, rotation: Rotation, q: &[f32], linvel: Vector, angvel: Vector) {
+    pub fn set_state(
+        &self,
+        world: &mut PhysicsWorld,
+        position: Vector,
+        rotation: Rotation,
+        q: &[f32],
+        linvel: Vector,
+        angvel: Vector,
+    ) {
         debug_assert_eq!(q.len(), self.links.len());
         let mut poses: Vec<Pose> = Vec::with_capacity(self.links.len());
         let base_pose = Pose::from_parts(position, rotation);
@@ -189,7 +217,7 @@ impl RobotWorld {
         let handles: Vec<(RigidBodyHandle, Pose)> =
             std::iter::once((self.base, base_pose)).chain(self.links.iter().copied().zip(poses)).collect();
         for (handle, pose) in handles {
-            let body = &mut self.world.bodies[handle];
+            let body = &mut world.bodies[handle];
             body.set_position(pose, true);
             let com = pose.transform_point(body.mass_properties().local_mprops.local_com);
             body.set_linvel(linvel + angvel.cross(com - position), true);
@@ -200,11 +228,11 @@ impl RobotWorld {
     }
 
     /// Joint positions (rad) and velocities (rad/s), each shape [num_joints].
-    pub fn joint_state(&self, q: &mut [f32], dq: &mut [f32]) {
+    pub fn joint_state(&self, world: &PhysicsWorld, q: &mut [f32], dq: &mut [f32]) {
         for index in 0..self.links.len() {
             let parent_handle = self.parents[index].map_or(self.base, |parent| self.links[parent]);
-            let parent = &self.world.bodies[parent_handle];
-            let child = &self.world.bodies[self.links[index]];
+            let parent = &world.bodies[parent_handle];
+            let child = &world.bodies[self.links[index]];
             let relative = parent.rotation().inverse() * *child.rotation();
             let relative = if relative.w < 0.0 { -relative } else { relative };
             let sine =
@@ -216,33 +244,28 @@ impl RobotWorld {
     }
 
     /// Applies joint torques (N m, clipped at the limits, written back clipped) and a base force (N) for the next step.
-    pub fn apply_torques(&mut self, torques: &mut [f32], base_force: Vector) {
+    pub fn apply_torques(&self, world: &mut PhysicsWorld, torques: &mut [f32], base_force: Vector) {
         for body in [self.base].iter().chain(self.links.iter()) {
-            let body = &mut self.world.bodies[*body];
+            let body = &mut world.bodies[*body];
             body.reset_forces(false);
             body.reset_torques(false);
         }
-        self.world.bodies[self.base].add_force(base_force, false);
+        world.bodies[self.base].add_force(base_force, false);
         for index in 0..self.links.len() {
             let limit = self.torque_limits[index];
             torques[index] = torques[index].clamp(-limit, limit);
             let parent_index = self.parents[index];
-            let axis_world = self.rotation_of(parent_index) * self.axes[index];
+            let axis_world = self.rotation_of(world, parent_index) * self.axes[index];
             let torque = axis_world * torques[index];
-            self.world.bodies[self.links[index]].add_torque(torque, false);
+            world.bodies[self.links[index]].add_torque(torque, false);
             let parent_handle = parent_index.map_or(self.base, |parent| self.links[parent]);
-            self.world.bodies[parent_handle].add_torque(-torque, false);
+            world.bodies[parent_handle].add_torque(-torque, false);
         }
     }
 
-    /// Advances the world by one physics step.
-    pub fn step(&mut self) {
-        self.world.step();
-    }
-
     /// State of the base frame.
-    pub fn base_state(&self) -> BaseState {
-        let body = &self.world.bodies[self.base];
+    pub fn base_state(&self, world: &PhysicsWorld) -> BaseState {
+        let body = &world.bodies[self.base];
         let position = body.position().translation;
         BaseState {
             position,
@@ -253,11 +276,11 @@ impl RobotWorld {
     }
 
     /// World positions (m) and velocities (m/s) of the foot sphere centres.
-    pub fn foot_kinematics(&self) -> ([Vector; 4], [Vector; 4]) {
+    pub fn foot_kinematics(&self, world: &PhysicsWorld) -> ([Vector; 4], [Vector; 4]) {
         let mut positions = [Vector::ZERO; 4];
         let mut velocities = [Vector::ZERO; 4];
         for foot in 0..4.min(self.foot_links.len()) {
-            let body = &self.world.bodies[self.links[self.foot_links[foot]]];
+            let body = &world.bodies[self.links[self.foot_links[foot]]];
             positions[foot] = body.position().transform_point(self.foot_offsets[foot]);
             velocities[foot] = body.velocity_at_point(positions[foot]);
         }
@@ -265,39 +288,35 @@ impl RobotWorld {
     }
 
     /// Normal contact force on each foot from the last step, N.
-    pub fn foot_contact_forces(&self, dt: f32) -> [f32; 4] {
+    pub fn foot_contact_forces(&self, world: &PhysicsWorld, dt: f32) -> [f32; 4] {
         let mut forces = [0.0; 4];
         for (foot, handle) in self.foot_colliders.iter().enumerate().take(4) {
             let impulse: f32 =
-                self.world.narrow_phase.contact_pairs_with(*handle).map(|pair| pair.total_impulse_magnitude()).sum();
+                world.narrow_phase.contact_pairs_with(*handle).map(|pair| pair.total_impulse_magnitude()).sum();
             forces[foot] = impulse / dt;
         }
         forces
     }
 
     /// Normal contact force on link `link`'s own colliders (its foot excluded) from the last step, N.
-    pub fn link_contact_force(&self, link: usize, dt: f32) -> f32 {
+    pub fn link_contact_force(&self, world: &PhysicsWorld, link: usize, dt: f32) -> f32 {
         let impulse: f32 = self.link_colliders[link]
             .iter()
             .map(|handle| {
-                self.world
-                    .narrow_phase
-                    .contact_pairs_with(*handle)
-                    .map(|pair| pair.total_impulse_magnitude())
-                    .sum::<f32>()
+                world.narrow_phase.contact_pairs_with(*handle).map(|pair| pair.total_impulse_magnitude()).sum::<f32>()
             })
             .sum();
         impulse / dt
     }
 
     /// Whether the trunk touches the ground.
-    pub fn trunk_in_contact(&self) -> bool {
-        self.world.narrow_phase.contact_pairs_with(self.trunk_collider).any(|pair| pair.has_any_active_contact())
+    pub fn trunk_in_contact(&self, world: &PhysicsWorld) -> bool {
+        world.narrow_phase.contact_pairs_with(self.trunk_collider).any(|pair| pair.has_any_active_contact())
     }
 
     /// Sets the base's extra mass (kg) and CoM shift (m) on top of the nominal base; as in
     /// legged_gym/HIMLoco, the inertia tensor is left at its nominal value.
-    pub fn set_base_payload(&mut self, added_mass: f32, com_shift: Vector) {
+    pub fn set_base_payload(&self, world: &mut PhysicsWorld, added_mass: f32, com_shift: Vector) {
         let nominal = self.base_mass;
         let mut props = MassProperties::new(
             nominal.local_com + com_shift,
@@ -305,42 +324,98 @@ impl RobotWorld {
             nominal.principal_inertia(),
         );
         props.principal_inertia_local_frame = nominal.principal_inertia_local_frame;
-        self.world.bodies[self.base].set_additional_mass_properties(props, true);
+        world.bodies[self.base].set_additional_mass_properties(props, true);
     }
 
     /// A legged_gym push: sets the base's horizontal velocity, m/s.
-    pub fn push_base(&mut self, velocity_xy: [f32; 2]) {
-        let body = &mut self.world.bodies[self.base];
+    pub fn push_base(&self, world: &mut PhysicsWorld, velocity_xy: [f32; 2]) {
+        let body = &mut world.bodies[self.base];
         let current = body.linvel();
         body.set_linvel(Vector::new(velocity_xy[0], velocity_xy[1], current.z), true);
     }
 
     /// Sets the friction coefficient of every robot collider.
-    pub fn set_friction(&mut self, friction: f32) {
+    pub fn set_friction(&self, world: &mut PhysicsWorld, friction: f32) {
         for handle in &self.robot_colliders {
-            if let Some(collider) = self.world.colliders.get_mut(*handle) {
+            if let Some(collider) = world.colliders.get_mut(*handle) {
                 collider.set_friction(friction);
             }
         }
     }
 
     /// World positions of every joint's two anchors (parent side, child side), m: the constraint error.
-    pub fn joint_separations(&self) -> Vec<f32> {
+    pub fn joint_separations(&self, world: &PhysicsWorld) -> Vec<f32> {
         (0..self.links.len())
             .map(|index| {
                 let parent_handle = self.parents[index].map_or(self.base, |parent| self.links[parent]);
-                let parent = self.world.bodies[parent_handle].position();
-                let child = self.world.bodies[self.links[index]].position();
+                let parent = world.bodies[parent_handle].position();
+                let child = world.bodies[self.links[index]].position();
                 (parent.transform_point(self.origins[index]) - child.translation).length()
             })
             .collect()
     }
 
     /// Total mass of all bodies, kg.
+    pub fn total_mass(&self, world: &PhysicsWorld) -> f32 {
+        std::iter::once(self.base).chain(self.links.iter().copied()).map(|handle| world.bodies[handle].mass()).sum()
+    }
+}
+
+/// A robot borrowed with its world: the read-outs and inputs of [`Robot`] without the world
+/// argument, each locking the world for its call (tests and tools; the env steps through [`Robot`]).
+pub struct RobotWorld<'a> {
+    world: &'a SharedWorld,
+    robot: &'a Robot,
+}
+
+impl<'a> RobotWorld<'a> {
+    /// `robot` in `world`.
+    pub fn new(world: &'a SharedWorld, robot: &'a Robot) -> Self {
+        Self { world, robot }
+    }
+
+    /// Number of joints.
+    pub fn num_joints(&self) -> usize {
+        self.robot.num_joints()
+    }
+
+    /// State of the base frame.
+    pub fn base_state(&self) -> BaseState {
+        self.robot.base_state(&lock(self.world))
+    }
+
+    /// Joint positions (rad) and velocities (rad/s), each shape [num_joints].
+    pub fn joint_state(&self, q: &mut [f32], dq: &mut [f32]) {
+        self.robot.joint_state(&lock(self.world), q, dq);
+    }
+
+    /// World positions (m) and velocities (m/s) of the foot sphere centres.
+    pub fn foot_kinematics(&self) -> ([Vector; 4], [Vector; 4]) {
+        self.robot.foot_kinematics(&lock(self.world))
+    }
+
+    /// Normal contact force on each foot from the last step, N.
+    pub fn foot_contact_forces(&self, dt: f32) -> [f32; 4] {
+        self.robot.foot_contact_forces(&lock(self.world), dt)
+    }
+
+    /// Whether the trunk touches the ground.
+    pub fn trunk_in_contact(&self) -> bool {
+        self.robot.trunk_in_contact(&lock(self.world))
+    }
+
+    /// Places the robot: base pose and velocity, joint positions (rad), joints at rest relative to the base.
+    pub fn set_state(&self, position: Vector, rotation: Rotation, q: &[f32], linvel: Vector, angvel: Vector) {
+        self.robot.set_state(&mut lock(self.world), position, rotation, q, linvel, angvel);
+    }
+
+    /// World distance between every joint's two anchors, m: the constraint error.
+    pub fn joint_separations(&self) -> Vec<f32> {
+        self.robot.joint_separations(&lock(self.world))
+    }
+
+    /// Total mass of all bodies, kg.
     pub fn total_mass(&self) -> f32 {
-        std::iter::once(self.base)
-            .chain(self.links.iter().copied())
-            .map(|handle| self.world.bodies[handle].mass())
-            .sum()
+        self.robot.total_mass(&lock(self.world))
     }
 }

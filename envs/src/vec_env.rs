@@ -7,6 +7,7 @@ use crate::env::{Env, EnvShared, EnvSlices, EpisodeReport};
 use crate::error::{EnvError, Result};
 use crate::layout::{ObservationLayout, Stage, NUM_JOINTS};
 use crate::robot::RobotDescription;
+use crate::sim::lock;
 use crate::terrain::Terrain;
 
 /// The outputs of a step, one row per env, contiguous (row-major).
@@ -63,7 +64,18 @@ impl VecEnv {
             .build()
             .map_err(|error| crate::error::invalid("threads", error.to_string()))?;
         let count = shared.config.num_envs;
-        let envs: Vec<Env> = pool.install(|| (0..count).into_par_iter().map(|id| Env::new(id, &shared)).collect());
+        let per_world = shared.config.sim.robots_per_world;
+        let groups: Vec<Vec<Env>> = pool.install(|| {
+            (0..count.div_ceil(per_world))
+                .into_par_iter()
+                .map(|group| {
+                    let world = Env::new_world(&shared);
+                    let ids = group * per_world..((group + 1) * per_world).min(count);
+                    ids.map(|id| Env::new(id, &shared, world.clone())).collect()
+                })
+                .collect()
+        });
+        let envs: Vec<Env> = groups.into_iter().flatten().collect();
         let layout = &shared.layout;
         let buffers = StepBuffers {
             frames: vec![0.0; count * layout.frame_size],
@@ -145,16 +157,44 @@ impl VecEnv {
             .collect()
     }
 
+    /// The step's output rows, grouped as the envs are into worlds.
+    fn grouped_slices<'a>(
+        buffers: &'a mut StepBuffers,
+        layout: &ObservationLayout,
+        per_world: usize,
+    ) -> Vec<Vec<EnvSlices<'a>>> {
+        let mut rows = Self::slices(buffers, layout).into_iter();
+        let mut groups = Vec::new();
+        loop {
+            let group: Vec<EnvSlices<'a>> = rows.by_ref().take(per_world).collect();
+            if group.is_empty() {
+                return groups;
+            }
+            groups.push(group);
+        }
+    }
+
     fn observe_all(&mut self) {
         let shared = &self.shared;
-        let slices = Self::slices(&mut self.buffers, &shared.layout);
+        let per_world = shared.config.sim.robots_per_world;
+        let groups = Self::grouped_slices(&mut self.buffers, &shared.layout, per_world);
         let envs = &mut self.envs;
         self.pool.install(|| {
-            envs.par_iter_mut().zip(slices).for_each(|(env, mut out)| env.observe_reset(shared, &mut out));
+            envs.par_chunks_mut(per_world).zip(groups).for_each(|(envs, outs)| {
+                let world = envs[0].shared_world().clone();
+                let world = lock(&world);
+                for (env, mut out) in envs.iter_mut().zip(outs) {
+                    env.observe_reset(shared, &world, &mut out);
+                }
+            });
         });
     }
 
     /// Steps every env with raw nominal actions [N, 12] (and residual actions [N, 12] in stage 2).
+    ///
+    /// Each world steps once per physics step for all its robots, so the envs of a world advance
+    /// together; worlds step in parallel. Which envs share a world depends on the env ids only, so
+    /// results do not depend on the thread count.
     pub fn step(&mut self, nominal: &[f32], residual: Option<&[f32]>) -> Result<&StepBuffers> {
         let expected = self.envs.len() * NUM_JOINTS;
         check_actions("nominal", nominal, expected)?;
@@ -162,17 +202,15 @@ impl VecEnv {
             check_actions("residual", residual, expected)?;
         }
         let shared = &self.shared;
-        let slices = Self::slices(&mut self.buffers, &shared.layout);
+        let per_world = shared.config.sim.robots_per_world;
+        let groups = Self::grouped_slices(&mut self.buffers, &shared.layout, per_world);
         let envs = &mut self.envs;
         let reports = &mut self.reports;
         self.pool.install(|| {
-            envs.par_iter_mut().zip(slices).zip(reports.par_iter_mut()).enumerate().for_each(
-                |(index, ((env, out), reports))| {
-                    let actions = &nominal[index * NUM_JOINTS..(index + 1) * NUM_JOINTS];
-                    let residual = residual.map(|values| &values[index * NUM_JOINTS..(index + 1) * NUM_JOINTS]);
-                    env.step(shared, actions, residual, out, reports);
-                },
-            );
+            envs.par_chunks_mut(per_world)
+                .zip(reports.par_chunks_mut(per_world))
+                .zip(groups)
+                .for_each(|((envs, reports), outs)| step_world(shared, envs, outs, reports, nominal, residual));
         });
         Ok(&self.buffers)
     }
@@ -180,8 +218,17 @@ impl VecEnv {
     /// Resets every env now (applying pending terrain levels) and refreshes the observations.
     pub fn reset_all(&mut self) {
         let shared = &self.shared;
+        let per_world = shared.config.sim.robots_per_world;
         let envs = &mut self.envs;
-        self.pool.install(|| envs.par_iter_mut().for_each(|env| env.reset(shared)));
+        self.pool.install(|| {
+            envs.par_chunks_mut(per_world).for_each(|envs| {
+                let world = envs[0].shared_world().clone();
+                let mut world = lock(&world);
+                for env in envs.iter_mut() {
+                    env.reset_in(shared, &mut world);
+                }
+            })
+        });
         self.observe_all();
     }
 
@@ -271,6 +318,34 @@ impl VecEnv {
     /// Mutable envs (evaluation scenarios set commands and states).
     pub fn envs_mut(&mut self) -> &mut [Env] {
         &mut self.envs
+    }
+}
+
+/// One policy step of the envs of one world (`envs`, with their output rows and report lists):
+/// every env takes its actions, then the world steps `decimation` times with every robot's PD
+/// torques, then every env reads its new state.
+fn step_world(
+    shared: &EnvShared,
+    envs: &mut [Env],
+    outs: Vec<EnvSlices>,
+    reports: &mut [Vec<EpisodeReport>],
+    nominal: &[f32],
+    residual: Option<&[f32]>,
+) {
+    let world = envs[0].shared_world().clone();
+    let mut world = lock(&world);
+    for env in envs.iter_mut() {
+        let rows = env.id * NUM_JOINTS..(env.id + 1) * NUM_JOINTS;
+        env.begin_step(shared, &nominal[rows.clone()], residual.map(|values| &values[rows]));
+    }
+    for _ in 0..shared.config.sim.decimation {
+        for env in envs.iter_mut() {
+            env.apply_pd(shared, &mut world);
+        }
+        world.step();
+    }
+    for ((env, out), reports) in envs.iter_mut().zip(outs).zip(reports.iter_mut()) {
+        env.finish_step(shared, &mut world, out, reports);
     }
 }
 

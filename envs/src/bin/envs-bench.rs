@@ -2,7 +2,8 @@
 //! for 1 and 2 threads, flat and the rough grid, N = 64, 256, 1024, resident memory per env, and, with
 //! `--mujoco-model`, the same robot and protocol in MuJoCo's C rollout in the same run.
 //!
-//! `cargo run --release -p thermoloco-envs --bin envs-bench -- --json FILE [--mujoco-model PATH]`
+//! `cargo run --release -p thermoloco-envs --bin envs-bench -- --json FILE [--mujoco-model PATH]
+//! [--robots-per-world 16,1]`
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -42,6 +43,10 @@ struct Args {
     /// Terrains to measure (`flat`, `rough`).
     #[arg(long, value_delimiter = ',', default_value = "flat,rough")]
     terrains: Vec<String>,
+    /// Robots per rapier world to measure (`sim.robots_per_world`); the first gives the report's
+    /// headline keys (and the ratios to MuJoCo), every one its `_w{R}` keys.
+    #[arg(long, value_delimiter = ',', default_value = "16,1")]
+    robots_per_world: Vec<usize>,
     /// Python interpreter with the `mujoco` package.
     #[arg(long, default_value = "python3")]
     python: String,
@@ -58,8 +63,15 @@ fn resident_bytes() -> u64 {
 }
 
 /// Policy steps per second of `num_envs` random-action envs on `threads` threads.
-fn measure(terrain: &TerrainConfig, num_envs: usize, threads: usize, steps: usize) -> anyhow::Result<f64> {
-    let config = EnvConfig { num_envs, terrain: terrain.clone(), ..EnvConfig::default() };
+fn measure(
+    terrain: &TerrainConfig,
+    num_envs: usize,
+    threads: usize,
+    steps: usize,
+    robots_per_world: usize,
+) -> anyhow::Result<f64> {
+    let mut config = EnvConfig { num_envs, terrain: terrain.clone(), ..EnvConfig::default() };
+    config.sim.robots_per_world = robots_per_world;
     let mut envs = VecEnv::new(config, threads)?;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let normal = Normal::new(0.0f32, 1.0)?;
@@ -162,11 +174,22 @@ fn main() -> anyhow::Result<()> {
     for (name, terrain) in terrains.iter().filter(|(name, _)| args.terrains.iter().any(|wanted| wanted == name)) {
         for threads in &args.threads {
             for size in &args.sizes {
-                let rate = measure(terrain, *size, *threads, args.steps)?;
-                println!("rapier {name} N={size} threads={threads}: {rate:.0} policy steps/s");
-                report.insert(format!("rapier_{name}_steps_per_s_{threads}t_n{size}"), json!(rate.round()));
-                if *size == 64 {
-                    report.insert(format!("rapier_{name}_steps_per_s_{threads}t"), json!(rate.round()));
+                for (index, per_world) in args.robots_per_world.iter().enumerate() {
+                    let rate = measure(terrain, *size, *threads, args.steps, *per_world)?;
+                    println!(
+                        "rapier {name} N={size} threads={threads} robots/world={per_world}: {rate:.0} policy steps/s"
+                    );
+                    report.insert(
+                        format!("rapier_{name}_steps_per_s_{threads}t_n{size}_w{per_world}"),
+                        json!(rate.round()),
+                    );
+                    if index > 0 {
+                        continue;
+                    }
+                    report.insert(format!("rapier_{name}_steps_per_s_{threads}t_n{size}"), json!(rate.round()));
+                    if *size == 64 {
+                        report.insert(format!("rapier_{name}_steps_per_s_{threads}t"), json!(rate.round()));
+                    }
                 }
             }
         }

@@ -11,8 +11,9 @@ use crate::layout::{ObservationLayout, Stage, NUM_HEIGHT_POINTS, NUM_JOINTS};
 use crate::observations::{self, FrameInputs};
 use crate::rewards::StepQuantities;
 use crate::robot::RobotDescription;
-use crate::sim::{BaseState, RobotWorld};
+use crate::sim::{lock, new_world, BaseState, Robot, RobotWorld, SharedWorld};
 use crate::terrain::Terrain;
+use rapier3d::prelude::PhysicsWorld;
 mod reward;
 mod step;
 
@@ -161,7 +162,10 @@ struct EpisodeSums {
 pub struct Env {
     /// Env index in its vector.
     pub id: usize,
-    world: RobotWorld,
+    world: SharedWorld,
+    robot: Robot,
+    /// Joint targets of the current policy step, rad, shape [12].
+    targets: [f32; NUM_JOINTS],
     rng: ChaCha8Rng,
     level: usize,
     column: usize,
@@ -207,11 +211,17 @@ fn yaw_of(rotation: Rotation) -> f32 {
 }
 
 impl Env {
-    /// Creates env `id` with its own random stream and resets it.
-    pub fn new(id: usize, shared: &EnvShared) -> Self {
-        let config = &shared.config;
+    /// A world with the ground of `shared`'s terrain for a group of envs.
+    pub fn new_world(shared: &EnvShared) -> SharedWorld {
         let ground = shared.terrain.collider_builder(shared.ground_shape.as_ref());
-        let world = RobotWorld::new(&shared.robot, ground, &config.sim);
+        std::sync::Arc::new(std::sync::Mutex::new(new_world(ground, &shared.config.sim)))
+    }
+
+    /// Creates env `id` with its own random stream, its robot in `world` (shared with the other
+    /// envs of its group), and resets it.
+    pub fn new(id: usize, shared: &EnvShared, world: SharedWorld) -> Self {
+        let config = &shared.config;
+        let robot = Robot::insert(&mut lock(&world), &shared.robot);
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         rng.set_stream(id as u64 + 1);
         let columns = shared.terrain.num_columns();
@@ -221,6 +231,8 @@ impl Env {
         let mut env = Self {
             id,
             world,
+            robot,
+            targets: [0.0; NUM_JOINTS],
             rng,
             level,
             column,
@@ -298,14 +310,19 @@ impl Env {
         self.thermal.set(&shared.thermal_model, ambient, motors);
     }
 
-    /// The robot world (read access for tests and tools).
-    pub fn world(&self) -> &RobotWorld {
-        &self.world
+    /// The robot with its world (read access for tests and tools).
+    pub fn world(&self) -> RobotWorld<'_> {
+        RobotWorld::new(&self.world, &self.robot)
     }
 
-    /// Mutable robot world (tests and tools).
-    pub fn world_mut(&mut self) -> &mut RobotWorld {
-        &mut self.world
+    /// The robot with its world, to place it (tests and tools).
+    pub fn world_mut(&mut self) -> RobotWorld<'_> {
+        RobotWorld::new(&self.world, &self.robot)
+    }
+
+    /// The world this env's robot lives in (shared with the other envs of its group).
+    pub fn shared_world(&self) -> &SharedWorld {
+        &self.world
     }
 
     fn sample_commands(&mut self, shared: &EnvShared) {
@@ -319,6 +336,12 @@ impl Env {
 
     /// Resets the env: new level (if set), domain randomisation, pose, command, timers.
     pub fn reset(&mut self, shared: &EnvShared) {
+        let world = self.world.clone();
+        self.reset_in(shared, &mut lock(&world));
+    }
+
+    /// [`Self::reset`] in the already locked `world`.
+    pub(crate) fn reset_in(&mut self, shared: &EnvShared, world: &mut PhysicsWorld) {
         let config = &shared.config;
         let randomization = &config.randomization;
         if let Some(level) = self.pending_level.take() {
@@ -340,7 +363,7 @@ impl Env {
         }
         let linvel = Vector::new(velocity[0], velocity[1], velocity[2]);
         let angvel = Vector::new(velocity[3], velocity[4], velocity[5]);
-        self.world.set_state(position, Rotation::IDENTITY, &q, linvel, angvel);
+        self.robot.set_state(world, position, Rotation::IDENTITY, &q, linvel, angvel);
 
         let shift = randomization.com_shift_m;
         let com_shift = Vector::new(
@@ -349,7 +372,7 @@ impl Env {
             sample(&mut self.rng, [-shift, shift]),
         );
         let added_mass = sample(&mut self.rng, randomization.added_mass_kg);
-        self.world.set_base_payload(added_mass, com_shift);
+        self.robot.set_base_payload(world, added_mass, com_shift);
         let force = randomization.external_force_n;
         self.external_force = Vector::new(
             sample(&mut self.rng, [-force, force]),
@@ -357,7 +380,7 @@ impl Env {
             sample(&mut self.rng, [-force, force]),
         );
         let friction = sample(&mut self.rng, randomization.friction);
-        self.world.set_friction(friction);
+        self.robot.set_friction(world, friction);
 
         self.sample_commands(shared);
         self.spawn_xy = [position.x, position.y];
@@ -374,12 +397,12 @@ impl Env {
         self.sums = EpisodeSums::default();
         self.feet_air_time = [0.0; 4];
         self.last_foot_contacts = [false; 4];
-        self.world.joint_state(&mut self.q, &mut self.dq);
+        self.robot.joint_state(world, &mut self.q, &mut self.dq);
         self.dq_last = self.dq;
     }
 
-    fn kinematics(&self, shared: &EnvShared) -> Kinematics {
-        let base = self.world.base_state();
+    fn kinematics(&self, shared: &EnvShared, world: &PhysicsWorld) -> Kinematics {
+        let base = self.robot.base_state(world);
         let inverse = base.rotation.inverse();
         let yaw = yaw_of(base.rotation);
         let (sin_yaw, cos_yaw) = yaw.sin_cos();
@@ -398,28 +421,29 @@ impl Env {
         }
     }
 
-    /// Runs the PD loop for one policy step with joint targets q0 + scale (a_nom + a_res).
-    fn simulate(&mut self, shared: &EnvShared) {
+    /// Starts a policy step's PD loop: joint targets q0 + scale (a_nom + a_res) from the actions.
+    pub(crate) fn begin_pd(&mut self, shared: &EnvShared) {
         let config = &shared.config;
-        let mut targets = [0.0; NUM_JOINTS];
         for joint in 0..NUM_JOINTS {
             let offset = self.actions[joint] + self.residual_actions[joint];
-            targets[joint] = shared.q0[joint] + config.control.action_scale * offset;
+            self.targets[joint] = shared.q0[joint] + config.control.action_scale * offset;
         }
-        let max_temperature = shared.thermal_model.params.max_temperature_c;
         self.dq_last = self.dq;
-        for _ in 0..config.sim.decimation {
-            self.world.joint_state(&mut self.q, &mut self.dq);
-            for joint in 0..NUM_JOINTS {
-                let error = targets[joint] - self.q[joint];
-                self.torques[joint] = config.control.kp * error - config.control.kd * self.dq[joint];
-            }
-            self.thermal.protect(config.thermal.protection, max_temperature, &mut self.torques);
-            self.world.apply_torques(&mut self.torques, self.external_force);
-            self.thermal.accumulate(&self.torques, &self.dq);
-            self.world.step();
+    }
+
+    /// One physics step's PD torques (after the protection), applied to the robot in `world`;
+    /// the world is stepped by the caller, once for every robot in it.
+    pub(crate) fn apply_pd(&mut self, shared: &EnvShared, world: &mut PhysicsWorld) {
+        let config = &shared.config;
+        let max_temperature = shared.thermal_model.params.max_temperature_c;
+        self.robot.joint_state(world, &mut self.q, &mut self.dq);
+        for joint in 0..NUM_JOINTS {
+            let error = self.targets[joint] - self.q[joint];
+            self.torques[joint] = config.control.kp * error - config.control.kd * self.dq[joint];
         }
-        self.world.joint_state(&mut self.q, &mut self.dq);
+        self.thermal.protect(config.thermal.protection, max_temperature, &mut self.torques);
+        self.robot.apply_torques(world, &mut self.torques, self.external_force);
+        self.thermal.accumulate(&self.torques, &self.dq);
     }
 
     fn blown_up(&self, kinematics: &Kinematics) -> bool {
@@ -495,8 +519,8 @@ impl Env {
     }
 
     /// Writes the observations of the freshly reset state (history filled with the first frame).
-    pub fn observe_reset(&mut self, shared: &EnvShared, out: &mut EnvSlices) {
-        let kinematics = self.kinematics(shared);
+    pub fn observe_reset(&mut self, shared: &EnvShared, world: &PhysicsWorld, out: &mut EnvSlices) {
+        let kinematics = self.kinematics(shared, world);
         self.write_observations(shared, &kinematics, out, true);
     }
 }

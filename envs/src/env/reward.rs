@@ -2,6 +2,8 @@
 //! stage 2 (eq. 6) and R_th in the MTP fine-tuning.
 
 use super::{BaseState, Env, EnvShared, Kinematics, Stage, StepQuantities, NUM_HEIGHT_POINTS};
+use rapier3d::prelude::PhysicsWorld;
+
 use crate::rewards;
 
 impl Env {
@@ -9,10 +11,16 @@ impl Env {
     /// with the action terms on the residual actions plus R_th and R_reg in stage 2 (eq. 6), and R_th
     /// in the MTP stage when configured (its fine-tuning phase); legged_gym's extra terms where their
     /// weights are set; the total clipped at zero before the termination term when `only_positive`.
-    pub(super) fn reward(&mut self, shared: &EnvShared, kinematics: &Kinematics, terminated: bool) -> (f32, f32, f32) {
+    pub(super) fn reward(
+        &mut self,
+        shared: &EnvShared,
+        world: &PhysicsWorld,
+        kinematics: &Kinematics,
+        terminated: bool,
+    ) -> (f32, f32, f32) {
         let config = &shared.config;
         let dt = config.policy_dt();
-        let (foot_z, foot_speed) = self.feet_in_base_frame(&kinematics.base);
+        let (foot_z, foot_speed) = self.feet_in_base_frame(world, &kinematics.base);
         let residual_stage = config.stage == Stage::Residual;
         let actions = if residual_stage {
             [&self.residual_actions[..], &self.last_residual[..], &self.last_last_residual[..]]
@@ -33,7 +41,7 @@ impl Env {
             actions,
         };
         let (nominal, lin, ang) = rewards::nominal_reward(&config.rewards, &step, dt);
-        let nominal = nominal + self.legged_gym_terms(shared);
+        let nominal = nominal + self.legged_gym_terms(shared, world);
         let thermal_config = &config.thermal;
         let thermal_reward = || {
             rewards::thermal_reward(
@@ -65,7 +73,7 @@ impl Env {
 
     /// legged_gym's terms that Table I lacks (torques, feet air time, collisions, soft joint limits),
     /// weighted, without the dt factor; each is skipped when its weight is zero.
-    fn legged_gym_terms(&mut self, shared: &EnvShared) -> f32 {
+    fn legged_gym_terms(&mut self, shared: &EnvShared, world: &PhysicsWorld) -> f32 {
         let weights = &shared.config.rewards;
         let physics_dt = shared.config.sim.dt;
         let mut total = 0.0;
@@ -79,12 +87,12 @@ impl Env {
             let touching = shared
                 .collision_links
                 .iter()
-                .filter(|link| self.world.link_contact_force(**link, physics_dt) > 0.1)
+                .filter(|link| self.robot.link_contact_force(world, **link, physics_dt) > 0.1)
                 .count();
             total += weights.collision * touching as f32;
         }
         if weights.feet_air_time != 0.0 {
-            let forces = self.world.foot_contact_forces(physics_dt);
+            let forces = self.robot.foot_contact_forces(world, physics_dt);
             let contacts = forces.map(|force| force > 1.0);
             let command = [self.commands[0], self.commands[1]];
             let air = rewards::feet_air_time(
@@ -99,8 +107,8 @@ impl Env {
         total
     }
 
-    pub(super) fn feet_in_base_frame(&self, base: &BaseState) -> ([f32; 4], [f32; 4]) {
-        let (positions, velocities) = self.world.foot_kinematics();
+    pub(super) fn feet_in_base_frame(&self, world: &PhysicsWorld, base: &BaseState) -> ([f32; 4], [f32; 4]) {
+        let (positions, velocities) = self.robot.foot_kinematics(world);
         let inverse = base.rotation.inverse();
         let mut z = [0.0; 4];
         let mut speed = [0.0; 4];

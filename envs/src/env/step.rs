@@ -1,31 +1,41 @@
 //! One policy step of an env: the actions in, physics and the thermal model, the termination
 //! rules, the reward, and at an episode's end its report and the reset.
 
+use rapier3d::prelude::PhysicsWorld;
+
 use super::{sample, EndReason, Env, EnvShared, EnvSlices, EpisodeReport, Kinematics, NUM_JOINTS};
 
 impl Env {
-    /// One policy step with the raw nominal actions (and residual actions in stage 2).
-    pub fn step(
+    /// Starts one policy step with the raw nominal actions (and residual actions in stage 2): the
+    /// actions in, the PD targets set. The physics steps follow (`apply_pd`, then the world's step,
+    /// `decimation` times), then [`Self::finish_step`].
+    pub(crate) fn begin_step(&mut self, shared: &EnvShared, nominal: &[f32], residual: Option<&[f32]>) {
+        self.apply_actions(shared.config.control.clip_actions, nominal, residual);
+        self.begin_pd(shared);
+    }
+
+    /// Ends the policy step after its physics steps: the thermal model, the termination rules, the
+    /// reward, the observations, and at an episode's end its report and the reset.
+    pub(crate) fn finish_step(
         &mut self,
         shared: &EnvShared,
-        nominal: &[f32],
-        residual: Option<&[f32]>,
+        world: &mut PhysicsWorld,
         mut out: EnvSlices,
         reports: &mut Vec<EpisodeReport>,
     ) {
-        self.apply_actions(shared.config.control.clip_actions, nominal, residual);
-        self.simulate(shared);
+        self.robot.joint_state(world, &mut self.q, &mut self.dq);
         self.episode_step += 1;
         self.steps_since_push += 1;
         let config = &shared.config;
-        let kinematics = self.kinematics(shared);
+        let kinematics = self.kinematics(shared, world);
         let planar_speed = kinematics.base.linear_velocity.x.hypot(kinematics.base.linear_velocity.y);
         let episode_time = self.episode_step as f32 * config.policy_dt();
         self.thermal.advance(&shared.thermal_model, planar_speed, episode_time);
         let blow_up = self.blown_up(&kinematics);
-        let reason = self.termination(shared, &kinematics, blow_up);
+        let reason = self.termination(shared, world, &kinematics, blow_up);
         let terminated = matches!(reason, Some(EndReason::BaseContact | EndReason::LinkContact | EndReason::Tilt));
-        let (reward, lin, ang) = if blow_up { (0.0, 0.0, 0.0) } else { self.reward(shared, &kinematics, terminated) };
+        let (reward, lin, ang) =
+            if blow_up { (0.0, 0.0, 0.0) } else { self.reward(shared, world, &kinematics, terminated) };
         *out.reward = reward;
         self.sums.steps += 1;
         self.sums.tracking_lin_vel += lin;
@@ -36,7 +46,7 @@ impl Env {
         let Some(reason) = reason else {
             *out.done = 0;
             *out.time_out = 0;
-            self.timers(shared);
+            self.timers(shared, world);
             self.write_observations(shared, &kinematics, &mut out, false);
             return;
         };
@@ -51,8 +61,8 @@ impl Env {
             out.terminal_critic.copy_from_slice(out.critic);
             out.terminal_history.copy_from_slice(out.history);
         }
-        self.reset(shared);
-        self.observe_reset(shared, &mut out);
+        self.reset_in(shared, world);
+        self.observe_reset(shared, world, &mut out);
         if blow_up {
             out.terminal_critic.copy_from_slice(out.critic);
             out.terminal_history.copy_from_slice(out.history);
@@ -81,14 +91,23 @@ impl Env {
 
     /// Why the episode ends after this step, if it does: a blow-up, the trunk or a termination link
     /// touching, the tilt limit, or the time-out.
-    fn termination(&self, shared: &EnvShared, kinematics: &Kinematics, blow_up: bool) -> Option<EndReason> {
+    fn termination(
+        &self,
+        shared: &EnvShared,
+        world: &PhysicsWorld,
+        kinematics: &Kinematics,
+        blow_up: bool,
+    ) -> Option<EndReason> {
         let config = &shared.config;
         let tilt = (-kinematics.gravity[2]).clamp(-1.0, 1.0).acos();
         if blow_up {
             Some(EndReason::BlowUp)
-        } else if config.termination.base_contact && self.world.trunk_in_contact() {
+        } else if config.termination.base_contact && self.robot.trunk_in_contact(world) {
             Some(EndReason::BaseContact)
-        } else if shared.termination_links.iter().any(|link| self.world.link_contact_force(*link, config.sim.dt) > 1.0)
+        } else if shared
+            .termination_links
+            .iter()
+            .any(|link| self.robot.link_contact_force(world, *link, config.sim.dt) > 1.0)
         {
             Some(EndReason::LinkContact)
         } else if tilt > config.termination.max_tilt_rad {
@@ -123,7 +142,7 @@ impl Env {
         }
     }
 
-    fn timers(&mut self, shared: &EnvShared) {
+    fn timers(&mut self, shared: &EnvShared, world: &mut PhysicsWorld) {
         let config = &shared.config;
         let dt = config.policy_dt();
         let resample_steps = (config.commands.resample_interval_s / dt).round().max(1.0) as u32;
@@ -136,7 +155,7 @@ impl Env {
             self.steps_since_push = 0;
             let speed = randomization.push_velocity;
             let push = [sample(&mut self.rng, [-speed, speed]), sample(&mut self.rng, [-speed, speed])];
-            self.world.push_base(push);
+            self.robot.push_base(world, push);
         }
     }
 }
