@@ -173,11 +173,21 @@ pub struct SimConfig {
     /// parallel (16: 1.46x flat and 1.18x rough per core against one robot per world, measured;
     /// rapier SIMD-packs the joints of a world only from 64 joints on).
     pub robots_per_world: usize,
+    /// rapier's continuous collision detection (off: measured 20 % of a flat step with no effect on
+    /// the fidelity suite; a foot moves under 2 cm per 5 ms step, less than its radius).
+    pub continuous_collision: bool,
 }
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self { dt: 0.005, decimation: 4, solver_iterations: 4, episode_length_s: 20.0, robots_per_world: 16 }
+        Self {
+            dt: 0.005,
+            decimation: 4,
+            solver_iterations: 4,
+            episode_length_s: 20.0,
+            robots_per_world: 16,
+            continuous_collision: false,
+        }
     }
 }
 

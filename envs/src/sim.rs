@@ -48,6 +48,8 @@ pub fn new_world(ground: ColliderBuilder, sim: &SimConfig) -> PhysicsWorld {
     world.gravity = Vector::new(0.0, 0.0, -9.81);
     world.integration_parameters.dt = sim.dt;
     world.integration_parameters.num_solver_iterations = sim.solver_iterations;
+    // One CCD pass per step when on (rapier's default), none when off.
+    world.integration_parameters.max_ccd_substeps = usize::from(sim.continuous_collision);
     let ground_groups = InteractionGroups::new(GROUND_GROUP, ROBOT_GROUP, InteractionTestMode::And);
     let ground_body = world.insert_body(RigidBodyBuilder::fixed());
     world.insert_collider(ground.collision_groups(ground_groups), Some(ground_body));
