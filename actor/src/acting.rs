@@ -78,13 +78,14 @@ impl ActingPolicy {
             let policy = NominalPolicy::from_tensors(shape, tensors)?;
             return Ok(ActingPolicy::Nominal { policy, stage: layout.stage });
         }
-        let nominal = frozen.ok_or(ActorError::BadReply {
+        let nominal = frozen.ok_or(ActorError::InvalidPolicy {
             field: "frozen",
             reason: "the residual stage needs the frozen nominal policy".into(),
         })?;
-        let (latent_offset, _) = layout
-            .actor_block("latent")
-            .ok_or(ActorError::BadReply { field: "stage", reason: "the residual layout has no latent block".into() })?;
+        let (latent_offset, _) = layout.actor_block("latent").ok_or(ActorError::InvalidPolicy {
+            field: "latent",
+            reason: "the residual layout has no latent block".into(),
+        })?;
         let residual =
             ResidualPolicy::from_tensors(nominal, layout.actor_size, latent_offset, residual_hidden, tensors)?;
         Ok(ActingPolicy::Residual(residual))

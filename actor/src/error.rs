@@ -25,6 +25,14 @@ pub enum ActorError {
     /// A policy update's tensor is malformed.
     #[error(transparent)]
     Tensor(#[from] thermoloco_proto::TensorError),
+    /// A policy cannot be built from what it was given (a residual without its frozen nominal, say).
+    #[error("policy `{field}`: {reason}")]
+    InvalidPolicy {
+        /// What is missing or wrong.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
     /// The learner's reply cannot be used; says which field.
     #[error("learner reply field `{field}`: {reason}")]
     BadReply {
