@@ -59,9 +59,6 @@ pub trait RolloutSource: Send {
     /// Terrain levels the envs start on, when the source's envs drew them (local envs); `None`
     /// when the learner assigns them (remote actors).
     fn initial_terrain_levels(&self) -> Option<Vec<usize>>;
-
-    /// The local rollout worker, when the envs step in this process.
-    fn local_worker(&mut self) -> Option<&mut RolloutWorker>;
 }
 
 /// Envs stepped in this process by a [`RolloutWorker`] with the pure-Rust policy.
@@ -132,9 +129,5 @@ impl RolloutSource for LocalSource {
 
     fn initial_terrain_levels(&self) -> Option<Vec<usize>> {
         Some(self.worker.envs.terrain_levels())
-    }
-
-    fn local_worker(&mut self) -> Option<&mut RolloutWorker> {
-        Some(&mut self.worker)
     }
 }

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use thermoloco_actor::{NamedTensors, Rollout, RolloutWorker};
+use thermoloco_actor::{NamedTensors, Rollout};
 use thermoloco_core::curriculum::CurriculumState;
 use thermoloco_core::source::{GatherStats, PolicyWeights, RolloutSource};
 use thermoloco_envs::EnvConfig;
@@ -82,10 +82,6 @@ impl RolloutSource for RemoteSource {
     }
 
     fn initial_terrain_levels(&self) -> Option<Vec<usize>> {
-        None
-    }
-
-    fn local_worker(&mut self) -> Option<&mut RolloutWorker> {
         None
     }
 }
