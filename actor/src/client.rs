@@ -12,9 +12,8 @@ use thermoloco_proto::v1::{
 };
 use thermoloco_proto::{decode_any_f32, transport, v1::Tensor as WireTensor};
 use tokio::sync::watch;
-use tonic::metadata::MetadataValue;
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+use tonic::transport::Channel;
 
 use crate::acting::ActingPolicy;
 use crate::error::{ActorError, Result};
@@ -42,31 +41,12 @@ pub struct ActorOptions {
     pub tls: Option<ClientTls>,
 }
 
-/// What an actor trusts when the learner serves TLS.
-#[derive(Debug, Clone)]
-pub struct ClientTls {
-    /// PEM certificate of the authority that signed the learner's certificate (or the learner's
-    /// self-signed certificate itself).
-    pub ca_pem: Vec<u8>,
-    /// Name the learner's certificate is issued for (default: the URL's host).
-    pub domain: Option<String>,
-}
+pub use thermoloco_proto::transport::{Bearer, ClientTls};
 
 /// Chunks an actor encodes ahead of the network before its stepping waits (backpressure).
 const CHUNKS_IN_FLIGHT: usize = 8;
 
 type Client = LearnerClient<InterceptedService<Channel, Bearer>>;
-
-/// Adds `authorization: Bearer TOKEN` to every request.
-#[derive(Clone)]
-pub struct Bearer(MetadataValue<tonic::metadata::Ascii>);
-
-impl tonic::service::Interceptor for Bearer {
-    fn call(&mut self, mut request: tonic::Request<()>) -> std::result::Result<tonic::Request<()>, tonic::Status> {
-        request.metadata_mut().insert("authorization", self.0.clone());
-        Ok(request)
-    }
-}
 
 /// Why a session ended.
 enum SessionEnd {
@@ -83,26 +63,9 @@ pub async fn connect(url: &str, token: &str, max_bytes: usize) -> Result<Client>
 
 /// A client for `url` that sends `token`, over TLS when `tls` is given; message limits of `max_bytes`.
 pub async fn connect_with_tls(url: &str, token: &str, tls: Option<&ClientTls>, max_bytes: usize) -> Result<Client> {
-    let mut endpoint = Endpoint::from_shared(url.to_string())
-        .map_err(|error| ActorError::Transport(format!("bad learner url `{url}`: {error}")))?
-        .connect_timeout(Duration::from_secs(2))
-        .initial_stream_window_size(transport::STREAM_WINDOW_BYTES)
-        .initial_connection_window_size(transport::CONNECTION_WINDOW_BYTES)
-        .http2_keep_alive_interval(transport::KEEPALIVE)
-        .keep_alive_timeout(transport::KEEPALIVE);
-    if let Some(tls) = tls {
-        let mut config = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(&tls.ca_pem));
-        if let Some(domain) = &tls.domain {
-            config = config.domain_name(domain.clone());
-        }
-        endpoint =
-            endpoint.tls_config(config).map_err(|error| ActorError::Transport(format!("tls for `{url}`: {error}")))?;
-    }
-    let channel = endpoint.connect().await.map_err(|error| ActorError::Transport(format!("{url}: {error}")))?;
-    let value: MetadataValue<_> = format!("Bearer {token}")
-        .parse()
-        .map_err(|_| ActorError::Transport("the token is not valid ASCII metadata".into()))?;
-    Ok(LearnerClient::with_interceptor(channel, Bearer(value))
+    let channel = transport::connect_channel(url, tls).await.map_err(ActorError::Transport)?;
+    let bearer = Bearer::new(token).map_err(ActorError::Transport)?;
+    Ok(LearnerClient::with_interceptor(channel, bearer)
         .max_decoding_message_size(max_bytes)
         .max_encoding_message_size(max_bytes))
 }

@@ -61,7 +61,8 @@ pub struct CalibrationReport {
     pub scenario: CalibrationScenario,
 }
 
-fn yaw_of(rotation: crate::sim::Rotation) -> f32 {
+/// The heading (yaw about world z) of a rotation, rad.
+pub fn yaw_of(rotation: crate::sim::Rotation) -> f32 {
     let (x, y, z, w) = (rotation.x, rotation.y, rotation.z, rotation.w);
     (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
 }

@@ -1,241 +1,172 @@
-//! `thermoloco eval`: the walking check, its sweep over a run's checkpoints, and the paper's
-//! long-horizon walk, each against a trained policy of any stage.
+//! `thermoloco eval`: every scenario runs through the Evaluator gRPC service, on `--server` or on
+//! an evaluator this process starts on loopback (so local and remote runs share one code path);
+//! `eval sweep` checks a run's checkpoints in process.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use clap::Subcommand;
+use thermoloco_eval::catalog::Catalog;
+use thermoloco_eval::client::{self, LoopbackEvaluator};
+use thermoloco_eval::service::{write_result_folder, EvaluatorConfig};
+use thermoloco_proto::transport::{read_token_file, ClientTls};
+use thermoloco_proto::v1::{EvaluateRequest, EvaluationResult};
 
-/// Runs one `eval` command.
-pub(crate) fn run(command: EvalCommand) -> anyhow::Result<()> {
-    match command {
-        EvalCommand::Walk(args) => eval_walk(&args),
-        EvalCommand::Sweep { run_dir, check, all, stride, json } => {
-            eval_sweep(&run_dir, check.robots, check.speed, check.seed, all, stride, json.as_deref())
-        }
-        EvalCommand::LongHorizon(args) => eval_long_horizon(&args),
-    }
-}
+use crate::cli_eval_args::{LongHorizonArgs, ServerArgs, StepArgs, TrialsArgs, WalkArgs};
 
-/// The walking check's robots, command and seed (`eval walk` and `eval sweep`).
-#[derive(clap::Args, Debug)]
-pub(crate) struct CheckArgs {
-    /// Robots.
-    #[arg(long, default_value_t = 64)]
-    robots: usize,
-    /// Forward command, m/s.
-    #[arg(long, default_value_t = 0.5)]
-    speed: f32,
-    /// Seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-}
-
-/// Options of `eval walk`.
-#[derive(clap::Args, Debug)]
-pub(crate) struct WalkArgs {
-    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped one: `default` (flat) or `nlp` (terrain).
-    #[arg(long)]
-    policy: PathBuf,
-    #[command(flatten)]
-    check: CheckArgs,
-    /// Terrain: flat, nearly_flat, stairs_course, slope_course.
-    #[arg(long, default_value = "flat")]
-    terrain: String,
-    /// Base height at the start, m (default: standing on the ground in the default pose, no drop).
-    #[arg(long)]
-    spawn_height: Option<f32>,
-    /// Every motor's temperature at the start, C (ambient 25 C; a residual policy reacts to it).
-    #[arg(long, default_value_t = 30.0)]
-    motor_c: f32,
-    /// Where to write the JSON report.
-    #[arg(long)]
-    json: Option<PathBuf>,
-}
-
-/// `thermoloco eval`: evaluations of a trained policy.
+/// `thermoloco eval`: evaluations of trained policies.
 #[derive(Subcommand, Debug)]
 pub(crate) enum EvalCommand {
     /// The walking check: robots standing on flat ground, commanded forward for 20 s.
     Walk(WalkArgs),
     /// The walking check on a run's checkpoints, oldest first, up to the first that passes: when a
     /// run first walked (wall time, samples).
-    Sweep {
-        /// Run folder (its checkpoints/ are checked).
-        #[arg(long)]
-        run_dir: PathBuf,
-        #[command(flatten)]
-        check: CheckArgs,
-        /// Check every checkpoint instead of stopping at the first pass.
-        #[arg(long)]
-        all: bool,
-        /// Check every this many checkpoints.
-        #[arg(long, default_value_t = 1)]
-        stride: usize,
-        /// Where to write the JSON rows.
-        #[arg(long)]
-        json: Option<PathBuf>,
-    },
-    /// The paper's long-horizon walk: 800 s on nearly flat ground from 20 C motors, the training
-    /// randomisation, new commands every 30 s; when each robot's first motor passes 60 C.
+    Sweep(crate::cli_eval_args::SweepArgs),
+    /// The paper's long-horizon walk (Fig. 5): 800 s on nearly flat ground from 20 C motors, the
+    /// training randomisation, new commands every 30 s; when each robot's first motor passes 60 C.
     LongHorizon(LongHorizonArgs),
+    /// Step commands (Fig. 6): from standing, simultaneous steps in vx, vy and yaw at 30 and 58 C.
+    StepCommands(StepArgs),
+    /// Terrain traversal trials (Fig. 7, Table II): stairs and slope courses, 3 kg, 1 m/s, from 30, 50, 58 C.
+    TerrainTrials(TrialsArgs),
+    /// The policies an evaluator can evaluate.
+    Policies(ServerArgs),
 }
 
-/// Options of `eval long-horizon`.
-#[derive(clap::Args, Debug)]
-pub(crate) struct LongHorizonArgs {
-    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped one (`default`, `nlp`).
-    #[arg(long)]
-    policy: PathBuf,
-    /// Robots.
-    #[arg(long, default_value_t = 64)]
-    robots: usize,
-    /// Walk duration, s.
-    #[arg(long, default_value_t = 800.0)]
-    duration_s: f32,
-    /// Seconds between command draws.
-    #[arg(long, default_value_t = 30.0)]
-    command_interval_s: f32,
-    /// Every motor's temperature at the start, C.
-    #[arg(long, default_value_t = 20.0)]
-    motor_c: f32,
-    /// Largest |forward command|, m/s (commands are drawn in [-max, max]).
-    #[arg(long, default_value_t = 2.0)]
-    max_vx: f32,
-    /// Largest |lateral command|, m/s.
-    #[arg(long, default_value_t = 1.0)]
-    max_vy: f32,
-    /// Largest |yaw-rate command|, rad/s.
-    #[arg(long, default_value_t = 2.0)]
-    max_yaw: f32,
-    /// Seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Where to write the JSON report (every robot's walk).
-    #[arg(long)]
-    json: Option<PathBuf>,
-}
-
-fn eval_walk(args: &WalkArgs) -> anyhow::Result<()> {
-    use thermoloco_envs::terrain::TerrainKind;
-    if args.spawn_height.is_some_and(|height| !(height.is_finite() && (0.1..=2.0).contains(&height))) {
-        bail!("--spawn-height must be between 0.1 and 2 m");
-    }
-    check_motor_c(args.motor_c)?;
-    let terrain = match args.terrain.as_str() {
-        "flat" => TerrainKind::Flat,
-        "nearly_flat" => TerrainKind::NearlyFlat,
-        "stairs_course" => TerrainKind::StairsCourse,
-        "slope_course" => TerrainKind::SlopeCourse,
-        other => bail!("unknown --terrain `{other}` (flat, nearly_flat, stairs_course, slope_course)"),
-    };
-    if args.check.robots == 0 {
-        bail!("--robots must be at least 1");
-    }
-    let (loaded, trained) = thermoloco_eval::load_trained(&args.policy)?;
-    let check = thermoloco_eval::walk::WalkCheck {
-        robots: args.check.robots,
-        speed: args.check.speed,
-        seed: args.check.seed,
-        terrain,
-        spawn_height_m: args.spawn_height,
-        motor_c: args.motor_c,
-        ..Default::default()
-    };
-    let report = thermoloco_eval::walk::walk(&loaded, &trained, &check)?;
-    crate::write_report(&report, args.json.as_deref())?;
-    Ok(())
-}
-
-fn eval_sweep(
-    run_dir: &std::path::Path,
-    robots: usize,
-    speed: f32,
-    seed: u64,
-    all: bool,
-    stride: usize,
-    json: Option<&std::path::Path>,
-) -> anyhow::Result<()> {
-    if robots == 0 || stride == 0 {
-        bail!("--robots and --stride must be at least 1");
-    }
-    let check = thermoloco_eval::walk::WalkCheck { robots, speed, seed, ..Default::default() };
-    let rows = thermoloco_eval::walk::sweep(run_dir, &check, all, stride, |row| {
-        println!(
-            "iteration {:>6} | {:>9} samples | {:>7.0} s | speed error {:.3} m/s | mean speed {:.3} m/s | terminations {} | upright {:.3} | {}",
-            row.iteration,
-            row.samples,
-            row.wall_time_s,
-            row.report.mean_speed_error,
-            row.report.mean_speed,
-            row.report.terminations,
-            row.report.upright_fraction,
-            if row.report.passed { "PASS" } else { "fail" }
-        );
-    })?;
-    match rows.iter().find(|row| row.report.passed) {
-        Some(row) => {
-            println!("first pass: iteration {} at {:.0} s, {} samples", row.iteration, row.wall_time_s, row.samples)
+/// Runs one `eval` command.
+pub(crate) fn run(command: EvalCommand) -> anyhow::Result<()> {
+    match command {
+        EvalCommand::Sweep(args) => crate::cli_eval_args::eval_sweep(&args),
+        EvalCommand::Policies(server) => list_policies(&server),
+        EvalCommand::Walk(args) => {
+            let result = evaluate(&args.server, args.request(), args.out.as_deref())?;
+            let report = single_report(&result)?;
+            crate::write_report(&report, args.json.as_deref())
         }
-        None => println!("no checkpoint passes the walking check"),
+        EvalCommand::LongHorizon(args) => {
+            let result = evaluate(&args.server, args.request(), args.out.as_deref())?;
+            println!("{}", result.tables_md);
+            write_json(&single_report(&result)?, args.json.as_deref())
+        }
+        EvalCommand::StepCommands(args) => {
+            finish(evaluate(&args.server, args.request()?, args.out.as_deref())?, args.json.as_deref())
+        }
+        EvalCommand::TerrainTrials(args) => {
+            finish(evaluate(&args.server, args.request()?, args.out.as_deref())?, args.json.as_deref())
+        }
     }
+}
+
+/// Prints the tables and writes the whole result as JSON when asked.
+fn finish(result: EvaluationResult, json: Option<&Path>) -> anyhow::Result<()> {
+    println!("{}", result.tables_md);
+    let value: serde_json::Value = serde_json::from_str(&result.result_json)?;
+    write_json(&value, json)
+}
+
+fn write_json(value: &serde_json::Value, json: Option<&Path>) -> anyhow::Result<()> {
     if let Some(path) = json {
-        let text = serde_json::to_string_pretty(&rows)?;
+        let text = serde_json::to_string_pretty(value)?;
         std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }
 
-fn check_motor_c(motor_c: f32) -> anyhow::Result<()> {
-    if !(motor_c.is_finite() && (-20.0..=120.0).contains(&motor_c)) {
-        bail!("--motor-c must be between -20 and 120 C");
-    }
-    Ok(())
+/// The one policy's report of a single-policy result (what `eval walk --json` always wrote).
+fn single_report(result: &EvaluationResult) -> anyhow::Result<serde_json::Value> {
+    let value: serde_json::Value = serde_json::from_str(&result.result_json)?;
+    let name = result.policies.first().context("the result names no policy")?;
+    Ok(value["reports"][name].clone())
 }
 
-fn eval_long_horizon(args: &LongHorizonArgs) -> anyhow::Result<()> {
-    if args.robots == 0 {
-        bail!("--robots must be at least 1");
+/// The TLS a client trusts from `--tls-ca`.
+fn client_tls(server: &ServerArgs) -> anyhow::Result<Option<ClientTls>> {
+    let Some(path) = &server.tls_ca else { return Ok(None) };
+    let ca_pem = std::fs::read(path).with_context(|| format!("cannot read --tls-ca {}", path.display()))?;
+    Ok(Some(ClientTls { ca_pem, domain: server.tls_domain.clone() }))
+}
+
+fn server_token(server: &ServerArgs) -> anyhow::Result<String> {
+    if let Some(path) = &server.token_file {
+        return read_token_file(path).with_context(|| format!("cannot read --token-file {}", path.display()));
     }
-    for (flag, value) in [("--duration-s", args.duration_s), ("--command-interval-s", args.command_interval_s)] {
-        if !(value.is_finite() && value > 0.0) {
-            bail!("{flag} must be a positive number of seconds, got {value}");
+    server.token.clone().context("--server needs a token: --token, THERMOLOCO_TOKEN or --token-file")
+}
+
+/// A loopback evaluator's catalog: the embedded policies and the paths the user named.
+fn local_catalog(policies: &[String]) -> anyhow::Result<Catalog> {
+    let mut catalog = Catalog::new(None);
+    for name in policies {
+        if thermoloco_core::policies::names().any(|shipped| shipped == name) {
+            continue;
         }
-    }
-    for (flag, value) in [("--max-vx", args.max_vx), ("--max-vy", args.max_vy), ("--max-yaw", args.max_yaw)] {
-        if !(value.is_finite() && value >= 0.0) {
-            bail!("{flag} must be zero or more, got {value}");
+        let path = Path::new(name);
+        if !path.join("meta.json").is_file() {
+            bail!("--policy `{name}` is neither a shipped policy (default, nlp) nor a checkpoint folder");
         }
+        catalog = catalog.with_folder(name, path);
     }
-    check_motor_c(args.motor_c)?;
-    let (loaded, trained) = thermoloco_eval::load_trained(&args.policy)?;
-    let scenario = thermoloco_eval::long_horizon::LongHorizon {
-        robots: args.robots,
-        duration_s: args.duration_s,
-        command_interval_s: args.command_interval_s,
-        motor_c: args.motor_c,
-        max_lin_vel_x: args.max_vx,
-        max_lin_vel_y: args.max_vy,
-        max_ang_vel_yaw: args.max_yaw,
-        seed: args.seed,
+    Ok(catalog)
+}
+
+/// A client of `--server`, or of an evaluator started on loopback for `policies` (returned to be stopped).
+async fn connect(
+    server: &ServerArgs,
+    policies: &[String],
+) -> anyhow::Result<(client::Client, Option<LoopbackEvaluator>)> {
+    let Some(url) = &server.server else {
+        let config = EvaluatorConfig { catalog: local_catalog(policies)?, ..EvaluatorConfig::default() };
+        let loopback = LoopbackEvaluator::start(config).await.context("cannot start a loopback evaluator")?;
+        let connected = client::connect(&loopback.url, &loopback.token, None).await?;
+        return Ok((connected, Some(loopback)));
     };
-    let report = thermoloco_eval::long_horizon::run(&loaded, &trained, &scenario, |seconds| {
-        if (seconds.round() as u32) % 60 == 0 {
-            eprintln!("walked {seconds:.0} s of {:.0}", args.duration_s);
+    let connected = client::connect(url, &server_token(server)?, client_tls(server)?.as_ref()).await?;
+    Ok((connected, None))
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?)
+}
+
+/// Runs `request` on `--server`, or on a loopback evaluator; writes the results folder.
+fn evaluate(server: &ServerArgs, request: EvaluateRequest, out: Option<&Path>) -> anyhow::Result<EvaluationResult> {
+    let result = runtime()?.block_on(async {
+        let (mut connected, loopback) = connect(server, &request.policies).await?;
+        let bar = crate::progress::Bar::new(&request.scenario);
+        let result = client::evaluate(&mut connected, request, |progress| bar.update(progress)).await;
+        bar.finish();
+        if let Some(loopback) = loopback {
+            loopback.stop().await;
         }
+        anyhow::Ok(result?)
     })?;
-    let text = serde_json::to_string_pretty(&report)?;
-    if let Some(path) = &args.json {
-        std::fs::write(path, &text).with_context(|| format!("cannot write {}", path.display()))?;
+    let folder = out
+        .map_or_else(|| PathBuf::from(format!("eval-results/{:06}-{}", result.id, result.scenario)), Path::to_path_buf);
+    write_result_folder(&folder, &result).with_context(|| format!("cannot write {}", folder.display()))?;
+    eprintln!("results in {}", folder.display());
+    Ok(result)
+}
+
+fn list_policies(server: &ServerArgs) -> anyhow::Result<()> {
+    let policies = runtime()?.block_on(async {
+        let (mut connected, loopback) = connect(server, &[]).await?;
+        let policies = client::list_policies(&mut connected).await;
+        if let Some(loopback) = loopback {
+            loopback.stop().await;
+        }
+        anyhow::Ok(policies?)
+    })?;
+    println!("| name | stage | iteration | samples | sha256 | provenance |\n|---|---|---|---|---|---|");
+    for policy in policies {
+        println!(
+            "| {} | {} | {} | {} | {} | {} |",
+            policy.name,
+            policy.stage,
+            policy.iteration,
+            policy.samples,
+            &policy.weights_sha256[..policy.weights_sha256.len().min(12)],
+            policy.provenance
+        );
     }
-    let median = report.median_first_overheat_s.map_or("after the walk".to_string(), |time| format!("{time:.0} s"));
-    println!(
-        "{} robots: {} overheated, {} fell; median first overheat {median}; overheated by minute {:?}; tracking error {:.3} m/s",
-        report.robots.len(),
-        report.overheated,
-        report.fell,
-        report.overheated_by_minute.iter().map(|share| (share * 100.0).round() / 100.0).collect::<Vec<_>>(),
-        report.mean_lin_vel_error
-    );
     Ok(())
 }

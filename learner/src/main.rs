@@ -8,7 +8,9 @@ use clap::{Parser, Subcommand};
 use thermoloco_core::TrainConfig;
 
 mod cli_eval;
+mod cli_eval_args;
 mod cli_train;
+mod progress;
 mod report;
 
 use report::write_report;
@@ -45,14 +47,12 @@ enum Command {
         #[command(subcommand)]
         command: ConfigCommand,
     },
-    /// Thermal calibration driven by a trained policy (the JSON of `thermal-calibrate`, with courses).
+    /// Thermal calibration driven by a trained policy: the loaded flat walk from 30 C and the
+    /// cooling analysis (the JSON of `thermal-calibrate`); the course trials are `eval terrain-trials`.
     Calibrate {
         /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped policy's name.
         #[arg(long)]
         policy: PathBuf,
-        /// Trials per course.
-        #[arg(long, default_value_t = 8)]
-        trials: usize,
         /// Where to write the JSON report.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -362,9 +362,9 @@ fn main() -> anyhow::Result<()> {
             print!("{}", load_config(preset, &config)?.to_toml_string()?);
             Ok(())
         }
-        Command::Calibrate { policy, trials, json } => {
+        Command::Calibrate { policy, json } => {
             let (loaded, trained) = thermoloco_eval::load_trained(&policy)?;
-            let report = thermoloco_eval::calibrate(&loaded, &trained, trials.max(1))?;
+            let report = thermoloco_eval::calibrate(&loaded, &trained)?;
             write_report(&report, json.as_deref())
         }
         Command::Eval { command } => cli_eval::run(command),

@@ -31,6 +31,33 @@ pub enum TerrainKind {
     SlopeCourse,
 }
 
+impl TerrainKind {
+    /// Every kind, in declaration order.
+    pub const ALL: [TerrainKind; 5] = [
+        TerrainKind::Flat,
+        TerrainKind::NearlyFlat,
+        TerrainKind::Grid,
+        TerrainKind::StairsCourse,
+        TerrainKind::SlopeCourse,
+    ];
+
+    /// The kind's name in configs and reports (`flat`, `nearly_flat`, `grid`, `stairs_course`, `slope_course`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TerrainKind::Flat => "flat",
+            TerrainKind::NearlyFlat => "nearly_flat",
+            TerrainKind::Grid => "grid",
+            TerrainKind::StairsCourse => "stairs_course",
+            TerrainKind::SlopeCourse => "slope_course",
+        }
+    }
+
+    /// The kind of a name (`None` for an unknown one).
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|kind| kind.name() == name)
+    }
+}
+
 /// Terrain configuration (legged_gym's numbers by default: 8 m tiles, 10 levels x 20 columns;
 /// each field's doc gives its default).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

@@ -23,6 +23,8 @@ struct ShippedPolicy {
     meta: &'static [u8],
     /// Its `weights.safetensors`.
     weights: &'static [u8],
+    /// Its `PROVENANCE.md`.
+    provenance: &'static str,
 }
 
 /// Every shipped policy: the flat default (learner/policies/default/PROVENANCE.md) and the terrain
@@ -33,14 +35,26 @@ const SHIPPED: [ShippedPolicy; 2] = [
         folder: "learner/policies/default",
         meta: include_bytes!("../../policies/default/meta.json"),
         weights: include_bytes!("../../policies/default/weights.safetensors"),
+        provenance: include_str!("../../policies/default/PROVENANCE.md"),
     },
     ShippedPolicy {
         name: NLP,
         folder: "learner/policies/nlp",
         meta: include_bytes!("../../policies/nlp/meta.json"),
         weights: include_bytes!("../../policies/nlp/weights.safetensors"),
+        provenance: include_str!("../../policies/nlp/PROVENANCE.md"),
     },
 ];
+
+/// The names of every shipped policy.
+pub fn names() -> impl Iterator<Item = &'static str> {
+    SHIPPED.iter().map(|shipped| shipped.name)
+}
+
+/// The `PROVENANCE.md` of a shipped policy (`None` for another name).
+pub fn provenance(name: &str) -> Option<&'static str> {
+    SHIPPED.iter().find(|shipped| shipped.name == name).map(|shipped| shipped.provenance)
+}
 
 /// Loads `path`, or the embedded policy when `path` is one of the shipped names (`default`, `nlp`).
 pub fn load(path: &Path) -> Result<Checkpoint> {

@@ -11,6 +11,20 @@ pub enum EvalError {
         /// What is wrong.
         reason: String,
     },
+    /// An unknown scenario, policy or evaluation id.
+    #[error("unknown {what} `{name}`")]
+    NotFound {
+        /// What kind of thing.
+        what: String,
+        /// The name asked for.
+        name: String,
+    },
+    /// The evaluation was cancelled (asked to, or its client went away).
+    #[error("evaluation cancelled")]
+    Cancelled,
+    /// The evaluator runs its limit of evaluations already.
+    #[error("the evaluator runs {0} evaluations already; try again later")]
+    Busy(usize),
     /// A checkpoint or config could not be used.
     #[error(transparent)]
     Core(#[from] thermoloco_core::CoreError),

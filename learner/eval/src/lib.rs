@@ -1,11 +1,23 @@
 //! thermoloco-eval: evaluations of a trained policy of any stage (a nominal or MTP policy, or a
 //! residual on its frozen nominal, acting with their means), on the actor crate's pure-Rust forward
-//! pass; no libtorch in its dependency tree, so an evaluator builds and runs without it. `walk`
-//! holds the walking check, its sweep over a run's checkpoints and the policy-driven thermal
-//! calibration; `long_horizon` the paper's 800 s walk.
+//! pass; no libtorch in its dependency tree, so an evaluator builds and runs without it.
+//!
+//! The scenarios (`scenario`): the walking check (`walk`, with its sweep over a run's checkpoints
+//! and the policy-driven thermal calibration), the paper's long-horizon walk (`long_horizon`), step
+//! commands (`step_commands`) and terrain trials (`terrain_trials`, judged by `outcome`); their
+//! tables and CSVs (`tables`). The Evaluator gRPC service over them (`service`, policies from
+//! `catalog`) and its client (`client`); the binary `thermoloco-evaluator` serves it.
 
+pub mod catalog;
+pub mod client;
 pub mod error;
 pub mod long_horizon;
+pub mod outcome;
+pub mod scenario;
+pub mod service;
+pub mod step_commands;
+pub mod tables;
+pub mod terrain_trials;
 pub mod walk;
 
 pub use error::{EvalError, Result};

@@ -12,10 +12,11 @@ use thermoloco_envs::thermal::MOTOR_NAMES;
 use thermoloco_envs::{EnvConfig, VecEnv};
 
 use crate::error::{invalid, Result};
+use crate::scenario::Control;
 use crate::walk::act;
 
 /// Settings of the long-horizon walk.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LongHorizon {
     /// Robots (each its own seed stream).
     pub robots: usize,
@@ -66,7 +67,7 @@ pub struct RobotWalk {
 }
 
 /// What the long-horizon walk reports.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LongHorizonReport {
     /// Robots whose first motor passed T_max before the end (or their fall).
     pub overheated: usize,
@@ -116,12 +117,12 @@ fn walk_env(trained: &TrainConfig, scenario: &LongHorizon) -> EnvConfig {
 }
 
 /// Runs the long-horizon walk with `policy` (trained under `trained`), one second at a time;
-/// `progress(seconds_done)` is called after each.
+/// `control` counts each second walked and can cancel between them.
 pub fn run(
     policy: &ActingPolicy,
     trained: &TrainConfig,
     scenario: &LongHorizon,
-    mut progress: impl FnMut(f32),
+    control: &mut Control<'_>,
 ) -> Result<LongHorizonReport> {
     if scenario.robots == 0 || !(scenario.duration_s > 0.0) || !(scenario.command_interval_s > 0.0) {
         return Err(invalid("long_horizon", "robots, duration and command interval must be positive"));
@@ -129,7 +130,7 @@ pub fn run(
     let env = walk_env(trained, scenario);
     env.validate()?;
     let dt = env.policy_dt();
-    let envs = VecEnv::new(env, std::thread::available_parallelism().map_or(1, |count| count.get()))?;
+    let envs = VecEnv::new(env, control.threads)?;
     let layout = envs.layout().clone();
     let (velocity_offset, _) = layout.critic_block("base_lin_vel").expect("critic carries the base velocity");
     let (command_offset, _) = layout.critic_block("commands").expect("critic carries the commands");
@@ -141,7 +142,9 @@ pub fn run(
     let mut trackers: Vec<Tracker> = (0..scenario.robots).map(|_| Tracker::default()).collect();
     let mut outcomes: Vec<Option<RobotWalk>> = vec![None; scenario.robots];
     let mut hottest_every_10s = Vec::new();
+    let mut seconds_reported = 0u64;
     for index in 0..chunks {
+        control.check_cancelled()?;
         let rollout = act(policy, &mut worker, chunk)?;
         let start_s = (index * chunk) as f32 * dt;
         let critic = layout.critic_size;
@@ -162,7 +165,9 @@ pub fn run(
         if (index + 1) % 10 == 0 || index + 1 == chunks {
             hottest_every_10s.push(mean_hottest_of_walking(&worker.envs, &trackers));
         }
-        progress(seconds);
+        let seconds_done = (seconds.round() as u64).min(scenario.duration_s.ceil() as u64);
+        control.advance(seconds_done - seconds_reported);
+        seconds_reported = seconds_done;
     }
     for (robot, outcome) in outcomes.iter_mut().enumerate() {
         if outcome.is_none() {

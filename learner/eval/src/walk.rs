@@ -21,7 +21,7 @@ use thermoloco_envs::{EnvConfig, Stage, VecEnv};
 use crate::error::{invalid, Result};
 
 /// Settings of the walking check.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct WalkCheck {
     /// Robots (each its own seed stream).
     pub robots: usize,
@@ -54,7 +54,7 @@ impl Default for WalkCheck {
 }
 
 /// What `thermoloco eval walk` writes.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct WalkReport {
     /// Mean |v_x - command| over robots and steps after the first 2 s, m/s.
     pub mean_speed_error: f32,
@@ -152,7 +152,7 @@ pub fn walk(policy: &ActingPolicy, trained: &TrainConfig, check: &WalkCheck) -> 
 }
 
 /// One checkpoint of a run and its walking check.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SweepRow {
     /// Checkpoint folder.
     pub checkpoint: String,
@@ -239,17 +239,14 @@ impl thermoloco_envs::calibration::Driver for PolicyDriver<'_> {
     }
 }
 
-/// The thermal calibration with a trained policy (in the envs of `trained`, its config): the flat 3 kg walk from 30 C and, on the stairs
-/// and slope courses, `trials` trials from 58 C (the paper's Table II heating check).
-pub fn calibrate(policy: &ActingPolicy, trained: &TrainConfig, trials: usize) -> Result<serde_json::Value> {
+/// The thermal calibration with a trained policy (in the envs of `trained`, its config): the flat
+/// 3 kg walk from 30 C and the cooling analysis. The Table II heating check on the courses is the
+/// terrain-trials scenario (`terrain_trials`).
+pub fn calibrate(
+    policy: &ActingPolicy,
+    trained: &TrainConfig,
+) -> Result<thermoloco_envs::calibration::CalibrationReport> {
     use thermoloco_envs::calibration::{self, CalibrationScenario};
     let mut driver = PolicyDriver { policy, trained };
-    let report = calibration::run_with(&CalibrationScenario::default(), &mut driver)?;
-    let mut value = serde_json::to_value(&report).map_err(|error| invalid("calibrate", error.to_string()))?;
-    let mut courses = Vec::new();
-    for kind in [TerrainKind::StairsCourse, TerrainKind::SlopeCourse] {
-        courses.push(calibration::run_course_with(kind, trials, None, &mut driver)?);
-    }
-    value["courses"] = serde_json::to_value(courses).map_err(|error| invalid("calibrate", error.to_string()))?;
-    Ok(value)
+    Ok(calibration::run_with(&CalibrationScenario::default(), &mut driver)?)
 }

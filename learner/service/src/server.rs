@@ -6,7 +6,7 @@ use std::pin::Pin;
 use std::sync::Arc;
 
 use prost::Message;
-use thermoloco_proto::transport;
+pub use thermoloco_proto::transport::{BearerCheck, ServerTls};
 use thermoloco_proto::v1::learner_server::{Learner, LearnerServer};
 use thermoloco_proto::v1::{
     HeartbeatReply, HeartbeatRequest, PolicyRequest, PolicyUpdate, RegisterReply, RegisterRequest, RolloutAck,
@@ -15,7 +15,6 @@ use thermoloco_proto::v1::{
 use tokio_stream::wrappers::{TcpListenerStream, WatchStream};
 use tokio_stream::{Stream, StreamExt};
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{Identity, ServerTlsConfig};
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::hub::{Hub, Published};
@@ -31,35 +30,6 @@ pub fn status(error: &RemoteError) -> Status {
         RemoteError::Stale { .. } => Status::aborted(message),
         RemoteError::Full(_) => Status::resource_exhausted(message),
         RemoteError::NotReady | RemoteError::Transport(_) => Status::unavailable(message),
-    }
-}
-
-/// Accepts requests whose `authorization` metadata is `Bearer TOKEN`.
-#[derive(Clone)]
-pub struct BearerCheck {
-    expected: Arc<[u8]>,
-}
-
-impl BearerCheck {
-    /// Checks for `token`.
-    pub fn new(token: &str) -> Self {
-        Self { expected: format!("Bearer {token}").into_bytes().into() }
-    }
-}
-
-/// Compares without an early exit, so timing does not tell how much of a guess was right.
-fn same_bytes(left: &[u8], right: &[u8]) -> bool {
-    left.len() == right.len() && left.iter().zip(right).fold(0u8, |difference, (a, b)| difference | (a ^ b)) == 0
-}
-
-impl tonic::service::Interceptor for BearerCheck {
-    fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
-        let given = request.metadata().get("authorization").map(|value| value.as_bytes());
-        match given {
-            Some(value) if same_bytes(value, &self.expected) => Ok(request),
-            Some(_) => Err(Status::unauthenticated("wrong bearer token")),
-            None => Err(Status::unauthenticated("missing bearer token (authorization metadata)")),
-        }
     }
 }
 
@@ -148,27 +118,6 @@ impl Learner for LearnerService {
     }
 }
 
-/// The learner's TLS identity: a PEM certificate chain and its PEM private key.
-#[derive(Clone)]
-pub struct ServerTls {
-    /// PEM certificate chain, the learner's own certificate first.
-    pub certificate_pem: Vec<u8>,
-    /// PEM private key of that certificate.
-    pub key_pem: Vec<u8>,
-}
-
-impl ServerTls {
-    /// tonic's TLS settings for this identity.
-    fn config(&self) -> ServerTlsConfig {
-        ServerTlsConfig::new().identity(Identity::from_pem(&self.certificate_pem, &self.key_pem))
-    }
-
-    /// Checks that the certificate and key parse and belong together, before anything is served.
-    pub fn check(&self) -> Result<(), tonic::transport::Error> {
-        tonic::transport::Server::builder().tls_config(self.config()).map(|_| ())
-    }
-}
-
 /// Serves the Learner service on `listener` until `shutdown` completes; every RPC needs `token`;
 /// messages up to `max_message_bytes`; plain HTTP/2 (see [`serve_with_tls`]).
 pub async fn serve(
@@ -195,15 +144,7 @@ pub async fn serve_with_tls(
         .max_decoding_message_size(limit)
         .max_encoding_message_size(limit.max(64 * 1024 * 1024));
     let service = InterceptedService::new(server, BearerCheck::new(&token));
-    let mut builder = tonic::transport::Server::builder();
-    if let Some(tls) = &tls {
-        builder = builder.tls_config(tls.config())?;
-    }
-    builder
-        .initial_stream_window_size(transport::STREAM_WINDOW_BYTES)
-        .initial_connection_window_size(transport::CONNECTION_WINDOW_BYTES)
-        .http2_keepalive_interval(Some(transport::KEEPALIVE))
-        .http2_keepalive_timeout(Some(transport::KEEPALIVE))
+    thermoloco_proto::transport::server_builder(tls.as_ref())?
         .add_service(service)
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
         .await

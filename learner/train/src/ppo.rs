@@ -339,7 +339,8 @@ impl Ppo {
         let loss = &estimation + &swap;
         self.estimator_optimiser.zero_grad();
         loss.backward();
-        self.estimator_optimiser.step_clipped(self.him.max_grad_norm, self.learning_rate);
+        let learning_rate = self.him.learning_rate.unwrap_or(self.learning_rate);
+        self.estimator_optimiser.step_clipped(self.him.max_grad_norm, learning_rate);
         stats.estimation_loss += estimation.double_value(&[]);
         stats.swap_loss += swap.double_value(&[]);
     }

@@ -345,6 +345,7 @@ mod tests {
             ("[him]\ntemperature = 0.0\n", "him.temperature"),
             ("[him]\nsinkhorn_epsilon = 0.0\n", "him.sinkhorn_epsilon"),
             ("[him]\nmax_grad_norm = 0.0\n", "him.max_grad_norm"),
+            ("[him]\nlearning_rate = -1e-3\n", "him.learning_rate"),
             ("[curriculum]\ncommand_threshold = 0.0\n", "curriculum.command_threshold"),
             ("[curriculum]\ncommand_step = 0.0\n", "curriculum.command_step"),
             ("[curriculum]\nmax_lin_vel_x = -1.0\n", "curriculum.max_lin_vel_x"),

@@ -145,6 +145,8 @@ pub struct HimConfig {
     pub max_grad_norm: f64,
     /// Train the estimator (off for ablations).
     pub enabled: bool,
+    /// The estimator's own fixed learning rate; unset (HIMLoco): PPO's current adaptive rate.
+    pub learning_rate: Option<f64>,
 }
 
 impl PpoConfig {
@@ -181,6 +183,9 @@ impl HimConfig {
         positive("him.sinkhorn_epsilon", self.sinkhorn_epsilon)?;
         at_least_one("him.sinkhorn_iterations", self.sinkhorn_iterations)?;
         positive("him.max_grad_norm", self.max_grad_norm)?;
+        if let Some(learning_rate) = self.learning_rate {
+            positive("him.learning_rate", learning_rate)?;
+        }
         Ok(())
     }
 }
@@ -194,6 +199,7 @@ impl Default for HimConfig {
             sinkhorn_iterations: 3,
             max_grad_norm: 10.0,
             enabled: true,
+            learning_rate: None,
         }
     }
 }

@@ -1,0 +1,294 @@
+//! The paper's terrain traversal trials (Fig. 7, Table II): the 0.1 m stairs and the 20-degree
+//! slope courses, each 6 m long past a 3 m run-up; 3 kg payload, 1 m/s forward, every motor
+//! starting at 30, 50 or 58 C, ambient 25 C, no thermal protection. Each trial is one outcome
+//! (`outcome`); the report holds every trial, the outcome shares (Fig. 7) and Table II's cells.
+//!
+//! Trials differ by their spawn point (+-0.3 m), friction and centre-of-mass shift, drawn from the
+//! ranges the policy was trained under, and by observation noise as trained; the trials of one
+//! terrain and start temperature run side by side in one set of envs.
+
+use serde::Serialize;
+use thermoloco_actor::ActingPolicy;
+use thermoloco_core::TrainConfig;
+use thermoloco_envs::config::{RandomizationConfig, SimConfig};
+use thermoloco_envs::layout::NUM_JOINTS;
+use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
+use thermoloco_envs::thermal::{Protection, MOTOR_NAMES};
+use thermoloco_envs::{EndReason, EnvConfig, VecEnv};
+
+use crate::error::Result;
+use crate::outcome::{Outcome, TrialRules, TrialSample, TrialTracker};
+use crate::scenario::{step_policy, Control};
+
+/// Settings of the terrain trials.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TerrainTrials {
+    /// Courses (`stairs_course`, `slope_course`).
+    pub terrains: Vec<TerrainKind>,
+    /// Every motor's start temperature, one set of trials each, C (30, 50, 58).
+    pub start_temperatures_c: Vec<f32>,
+    /// Trials per course per start temperature (300).
+    pub trials: usize,
+    /// Payload on the base, kg (3).
+    pub payload_kg: f32,
+    /// Forward command, m/s (1).
+    pub speed: f32,
+    /// Ambient temperature, C (25).
+    pub ambient_c: f32,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for TerrainTrials {
+    fn default() -> Self {
+        Self {
+            terrains: vec![TerrainKind::StairsCourse, TerrainKind::SlopeCourse],
+            start_temperatures_c: vec![30.0, 50.0, 58.0],
+            trials: 300,
+            payload_kg: 3.0,
+            speed: 1.0,
+            ambient_c: 25.0,
+            seed: 0,
+        }
+    }
+}
+
+/// The rules every trial is judged by (README, "Evaluation scenarios").
+pub const RULES: TrialRules = TrialRules {
+    cross_progress_m: 1.5 + 6.0,
+    course_start_m: 1.5,
+    time_limit_s: 30.0,
+    stuck_window_s: 10.0,
+    stuck_progress_m: 0.5,
+    corridor_half_width_m: 0.5,
+    max_turn_deg: 45.0,
+    max_temperature_c: 60.0,
+};
+
+/// One trial.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrialRecord {
+    /// Course.
+    pub terrain: String,
+    /// Every motor's start temperature, C.
+    pub start_c: f32,
+    /// Index of the trial within its course and temperature.
+    pub trial: usize,
+    /// Its outcome.
+    pub outcome: Outcome,
+    /// Hottest motor temperature of the trial, C.
+    pub peak_c: f32,
+    /// The motor that reached the peak (`MOTOR_NAMES`).
+    pub hottest_motor: String,
+    /// Time on the course (entry to exit), s, for a crossed trial.
+    pub traversal_s: Option<f32>,
+    /// When the trial ended, s.
+    pub ended_s: f32,
+    /// Forward progress at the end, m.
+    pub progress_m: f32,
+    /// Largest |lateral offset|, m.
+    pub max_lateral_m: f32,
+    /// Largest |heading change|, degrees.
+    pub max_turn_deg: f32,
+}
+
+/// The trials of one policy.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TerrainTrialsReport {
+    /// Every trial, course by course, temperature by temperature.
+    pub trials: Vec<TrialRecord>,
+    /// The settings.
+    pub settings: TerrainTrials,
+    /// The rules.
+    pub rules: TrialRules,
+}
+
+/// A mean with its offsets to the smallest and largest value (Table II's cells).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    /// Mean.
+    pub mean: f32,
+    /// Smallest value minus the mean (zero or less).
+    pub below: f32,
+    /// Largest value minus the mean (zero or more).
+    pub above: f32,
+    /// Values.
+    pub count: usize,
+}
+
+impl Spread {
+    /// The spread of `values` (`None` when there are none).
+    pub fn of(values: &[f32]) -> Option<Self> {
+        if values.is_empty() {
+            return None;
+        }
+        let mean = values.iter().sum::<f32>() / values.len() as f32;
+        let low = values.iter().copied().fold(f32::INFINITY, f32::min);
+        let high = values.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        Some(Self { mean, below: low - mean, above: high - mean, count: values.len() })
+    }
+
+    /// As the paper prints it: `59.3 (-0.4/+0.6)`.
+    pub fn cell(spread: Option<Self>) -> String {
+        match spread {
+            Some(spread) => format!("{:.1} ({:+.1}/{:+.1})", spread.mean, spread.below, spread.above),
+            None => "--".to_string(),
+        }
+    }
+}
+
+impl TerrainTrialsReport {
+    /// The trials on `terrain` from `start_c`.
+    pub fn group(&self, terrain: &str, start_c: f32) -> impl Iterator<Item = &TrialRecord> + '_ {
+        let terrain = terrain.to_string();
+        self.trials.iter().filter(move |trial| trial.terrain == terrain && trial.start_c == start_c)
+    }
+
+    /// Outcome shares of one course and temperature, in `Outcome::ALL`'s order (Fig. 7).
+    pub fn shares(&self, terrain: &str, start_c: f32) -> [f32; 5] {
+        let mut counts = [0usize; 5];
+        let mut total = 0;
+        for trial in self.group(terrain, start_c) {
+            counts[Outcome::ALL.iter().position(|outcome| *outcome == trial.outcome).expect("known outcome")] += 1;
+            total += 1;
+        }
+        counts.map(|count| count as f32 / total.max(1) as f32)
+    }
+
+    /// Mean of the per-trial peak motor temperatures (Table II at 58 C).
+    pub fn peak_spread(&self, terrain: &str, start_c: f32) -> Option<Spread> {
+        Spread::of(&self.group(terrain, start_c).map(|trial| trial.peak_c).collect::<Vec<_>>())
+    }
+
+    /// Traversal time of the successful trials (Table II at 30 and 50 C).
+    pub fn traversal_spread(&self, terrain: &str, start_c: f32) -> Option<Spread> {
+        let times: Vec<f32> = self
+            .group(terrain, start_c)
+            .filter(|trial| trial.outcome == Outcome::Success)
+            .filter_map(|trial| trial.traversal_s)
+            .collect();
+        Spread::of(&times)
+    }
+}
+
+/// The envs of one course and start temperature.
+fn trial_env(trained: &TrainConfig, settings: &TerrainTrials, terrain: TerrainKind, start_c: f32) -> EnvConfig {
+    let mut env = EnvConfig {
+        num_envs: settings.trials,
+        seed: settings.seed,
+        terrain: TerrainConfig { kind: terrain, ..trained.env.terrain.clone() },
+        randomization: RandomizationConfig {
+            added_mass_kg: [settings.payload_kg, settings.payload_kg],
+            xy_offset_m: 0.3,
+            friction: trained.env.randomization.friction,
+            com_shift_m: trained.env.randomization.com_shift_m,
+            ..RandomizationConfig::none()
+        },
+        sim: SimConfig { episode_length_s: RULES.time_limit_s + 10.0, ..trained.env.sim.clone() },
+        ..trained.env.clone()
+    };
+    env.commands.lin_vel_x = [settings.speed, settings.speed];
+    env.commands.lin_vel_y = [0.0, 0.0];
+    env.commands.ang_vel_yaw = [0.0, 0.0];
+    env.commands.zero_below = 0.0;
+    env.thermal.protection = Protection::Off;
+    env.thermal.initial_motor_c = [start_c, start_c];
+    env.thermal.ambient_c = [settings.ambient_c, settings.ambient_c];
+    env
+}
+
+/// Runs every trial of `settings` with `policy` (trained under `trained`); `control` gets each
+/// finished trial and can cancel between steps.
+pub fn run(
+    policy: &ActingPolicy,
+    trained: &TrainConfig,
+    settings: &TerrainTrials,
+    control: &mut Control<'_>,
+) -> Result<TerrainTrialsReport> {
+    let mut trials = Vec::new();
+    for &terrain in &settings.terrains {
+        for &start_c in &settings.start_temperatures_c {
+            trials.extend(run_group(policy, trained, settings, terrain, start_c, control)?);
+        }
+    }
+    Ok(TerrainTrialsReport { trials, settings: settings.clone(), rules: RULES })
+}
+
+/// The trials of one course and start temperature, side by side.
+fn run_group(
+    policy: &ActingPolicy,
+    trained: &TrainConfig,
+    settings: &TerrainTrials,
+    terrain: TerrainKind,
+    start_c: f32,
+    control: &mut Control<'_>,
+) -> Result<Vec<TrialRecord>> {
+    let env = trial_env(trained, settings, terrain, start_c);
+    env.validate()?;
+    let dt = env.policy_dt();
+    let mut envs = VecEnv::new(env, control.threads)?;
+    for index in 0..settings.trials {
+        envs.set_temperatures(index, f64::from(settings.ambient_c), &[f64::from(start_c); NUM_JOINTS]);
+    }
+    let starts: Vec<_> = envs.envs().iter().map(|env| env.world().base_state().position).collect();
+    let mut trackers = vec![TrialTracker::new(start_c); settings.trials];
+    let steps = (RULES.time_limit_s / dt).ceil() as usize;
+    for step in 1..=steps {
+        control.check_cancelled()?;
+        step_policy(policy, &mut envs)?;
+        let fell: Vec<usize> = envs
+            .drain_reports()
+            .into_iter()
+            .filter(|report| report.reason != EndReason::TimeOut)
+            .map(|report| report.env_id)
+            .collect();
+        let mut newly_over = 0;
+        for (index, (env, tracker)) in envs.envs().iter().zip(trackers.iter_mut()).enumerate() {
+            if tracker.is_over() {
+                continue;
+            }
+            let temperatures = env.thermal().motor_temperatures();
+            let hottest_motor = hottest_of(&temperatures);
+            let base = env.world().base_state();
+            let offset = base.position - starts[index];
+            let sample = TrialSample {
+                time_s: step as f32 * dt,
+                progress_m: offset.x,
+                lateral_m: offset.y,
+                turn_deg: thermoloco_envs::calibration::yaw_of(base.rotation).to_degrees(),
+                hottest_c: temperatures[hottest_motor],
+                hottest_motor,
+                fell: fell.contains(&index),
+            };
+            tracker.record(sample, &RULES);
+            newly_over += usize::from(tracker.is_over());
+        }
+        control.advance(newly_over as u64);
+        if trackers.iter().all(TrialTracker::is_over) {
+            break;
+        }
+    }
+    let name = terrain.name().to_string();
+    Ok(trackers
+        .iter()
+        .enumerate()
+        .map(|(index, tracker)| TrialRecord {
+            terrain: name.clone(),
+            start_c,
+            trial: index,
+            outcome: tracker.outcome(),
+            peak_c: tracker.peak_c,
+            hottest_motor: MOTOR_NAMES[tracker.peak_motor].to_string(),
+            traversal_s: tracker.traversal_s(),
+            ended_s: tracker.ended_s().unwrap_or(RULES.time_limit_s),
+            progress_m: tracker.progress_m,
+            max_lateral_m: tracker.max_lateral_m,
+            max_turn_deg: tracker.max_turn_deg,
+        })
+        .collect())
+}
+
+/// The index of the hottest motor.
+pub fn hottest_of(temperatures: &[f32; NUM_JOINTS]) -> usize {
+    (0..NUM_JOINTS).max_by(|a, b| temperatures[*a].total_cmp(&temperatures[*b])).unwrap_or(0)
+}
