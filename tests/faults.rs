@@ -11,18 +11,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// The workspace's binaries, next to this test's executable (`make test` builds them first).
-fn binary(name: &str) -> PathBuf {
-    let test_exe = std::env::current_exe().unwrap();
-    let dir = test_exe.parent().unwrap().parent().unwrap();
-    let path = dir.join(name);
-    assert!(path.exists(), "{} is missing: build the workspace's binaries first (make test does)", path.display());
-    path
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
+use thermoloco_tests::{binary, free_port};
 
 const CONFIG: &str = r#"
 seed = 3

@@ -1,1 +1,30 @@
-//! The slower suites of thermoloco live in this package's `[[test]]` targets (`make test-slow`).
+//! The slower suites of thermoloco live in this package's `[[test]]` targets (`make test-slow`);
+//! this library holds what the process suites share.
+
+use std::path::PathBuf;
+
+/// A workspace binary, next to the running test's executable (`make test` builds them first).
+pub fn binary(name: &str) -> PathBuf {
+    let test_exe = std::env::current_exe().expect("the test knows its executable");
+    let dir = test_exe.parent().and_then(|deps| deps.parent()).expect("tests run from target/<profile>/deps");
+    let path = dir.join(name);
+    assert!(path.exists(), "{} is missing: build the workspace's binaries first (make test does)", path.display());
+    path
+}
+
+/// A port free on 127.0.0.1 now.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|listener| listener.local_addr())
+        .map(|address| address.port())
+        .expect("a free port")
+}
+
+/// Waits until `127.0.0.1:port` accepts connections (panics after `timeout`).
+pub fn wait_for_port(port: u16, timeout: std::time::Duration) {
+    let started = std::time::Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(started.elapsed() < timeout, "nothing listens on port {port}");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}

@@ -158,12 +158,21 @@ pub fn train(args: TrainArgs, listen: Option<String>, tls: Option<ServerTls>) ->
     let slot = Arc::new(HubSlot::default());
     let (stop, stopped) = tokio::sync::watch::channel(false);
     let mut server_stop = stopped.clone();
-    let server = runtime.spawn(server::serve_with_tls(
+    // The Evaluator beside the Learner: the run's own checkpoints (`latest`) and the shipped policies,
+    // one evaluation at a time on one thread, so that training keeps the cores.
+    let evaluator = thermoloco_eval::service::EvaluatorService::new(thermoloco_eval::service::EvaluatorConfig {
+        catalog: thermoloco_eval::catalog::Catalog::new(Some(config.run_dir.clone())),
+        max_running: 1,
+        threads: 1,
+        ..Default::default()
+    });
+    let server = runtime.spawn(server::serve_with_evaluator(
         listener,
         slot.clone(),
         token.clone(),
         tls,
         config.remote.max_message_bytes,
+        Some(evaluator),
         async move {
             let _ = server_stop.wait_for(|stop| *stop).await;
         },

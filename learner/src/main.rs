@@ -369,7 +369,7 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Eval { command } => cli_eval::run(command),
         Command::Export { policy, out } => {
-            let source = thermoloco_core::checkpoint::load(&policy)?;
+            let source = thermoloco_core::policies::load(&policy)?;
             let path = thermoloco_core::checkpoint::export_policy(&source, &out)?;
             println!("wrote {} (iteration {}, {} samples)", path.display(), source.meta.iteration, source.meta.samples);
             Ok(())

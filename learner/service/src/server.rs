@@ -139,6 +139,20 @@ pub async fn serve_with_tls(
     max_message_bytes: usize,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), tonic::transport::Error> {
+    serve_with_evaluator(listener, slot, token, tls, max_message_bytes, None, shutdown).await
+}
+
+/// [`serve_with_tls`], with the Evaluator service beside the Learner service when `evaluator` is
+/// given (same token, same TLS): a training run can be evaluated on its own checkpoints.
+pub async fn serve_with_evaluator(
+    listener: tokio::net::TcpListener,
+    slot: Arc<HubSlot>,
+    token: String,
+    tls: Option<ServerTls>,
+    max_message_bytes: usize,
+    evaluator: Option<Arc<thermoloco_eval::service::EvaluatorService>>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), tonic::transport::Error> {
     let limit = max_message_bytes;
     let server = LearnerServer::new(LearnerService { slot })
         .max_decoding_message_size(limit)
@@ -146,6 +160,7 @@ pub async fn serve_with_tls(
     let service = InterceptedService::new(server, BearerCheck::new(&token));
     thermoloco_proto::transport::server_builder(tls.as_ref())?
         .add_service(service)
+        .add_optional_service(evaluator.map(|evaluator| thermoloco_eval::service::evaluator_server(evaluator, &token)))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
         .await
 }
