@@ -3,16 +3,17 @@
 # The learner image carries only the libraries of the torch wheel that `ldd` shows the `thermoloco`
 # binary loading: without `--features cuda` libtorch_cuda is not linked, but the cu130 wheel's
 # libtorch_cpu itself needs libcudart and libcupti (profiler), so those two come along (see README for
-# the CUDA variant). The actor image holds one binary and no libtorch.
+# the CUDA variant). The actor and evaluator images hold one binary each and no libtorch.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/base-image.sh
 cargo build --release --bins
 stage=target/docker
 rm -rf "$stage"
-mkdir -p "$stage/learner/lib" "$stage/actor"
+mkdir -p "$stage/learner/lib" "$stage/actor" "$stage/evaluator"
 strip -o "$stage/learner/thermoloco" target/release/thermoloco
 strip -o "$stage/actor/thermoloco-actor" target/release/thermoloco-actor
+strip -o "$stage/evaluator/thermoloco-evaluator" target/release/thermoloco-evaluator
 torch_site=$(readlink -f .libtorch/..)
 ldd target/release/thermoloco | awk '$2 == "=>" && $3 ~ /^\// { print $3 }' | while read -r library; do
     case "$(readlink -f "$library")" in
@@ -26,4 +27,5 @@ fi
 tag=${THERMOLOCO_IMAGE_TAG:-dev}
 docker build -q -t "thermoloco-learner:$tag" -f deploy/Dockerfile.learner "$stage/learner" >/dev/null
 docker build -q -t "thermoloco-actor:$tag" -f deploy/Dockerfile.actor "$stage/actor" >/dev/null
-echo "built thermoloco-learner:$tag ($(du -sh "$stage/learner" | cut -f1)) and thermoloco-actor:$tag ($(du -sh "$stage/actor" | cut -f1))"
+docker build -q -t "thermoloco-evaluator:$tag" -f deploy/Dockerfile.evaluator "$stage/evaluator" >/dev/null
+echo "built thermoloco-learner:$tag ($(du -sh "$stage/learner" | cut -f1)), thermoloco-actor:$tag ($(du -sh "$stage/actor" | cut -f1)) and thermoloco-evaluator:$tag ($(du -sh "$stage/evaluator" | cut -f1))"

@@ -1,4 +1,6 @@
-# A thermoloco cluster: one learner, N actors (`docker-compose up --scale actor=N`).
+# A thermoloco cluster: one learner, N actors (`docker-compose up --scale actor=N`) and an
+# evaluator serving the run's checkpoints (`thermoloco eval SCENARIO --server http://evaluator:50052`;
+# from the host, on port ${THERMOLOCO_EVALUATOR_PORT:-50052}).
 # Images: `bash deploy/build-images.sh`. Token: put a shared secret in deploy/token.txt.
 # The training config is deploy/config/train.toml (or THERMOLOCO_CONFIG_DIR/train.toml); checkpoints live in the `checkpoints` volume, so a
 # restarted learner resumes from its last one and the actors reconnect by themselves.
@@ -48,9 +50,35 @@ services:
       - learner
     restart: unless-stopped
 
+  evaluator:
+    image: thermoloco-evaluator:${THERMOLOCO_IMAGE_TAG:-dev}
+    command:
+      - --listen
+      - 0.0.0.0:50052
+      - --policies
+      - /data/run
+      - --token-file
+      - /run/secrets/thermoloco_token
+      - --results-dir
+      - /results
+      - --max-running
+      - "${THERMOLOCO_EVALUATOR_MAX_RUNNING:-2}"
+    environment:
+      - RUST_LOG=${RUST_LOG:-info}
+    ports:
+      - "127.0.0.1:${THERMOLOCO_EVALUATOR_PORT:-50052}:50052"
+    volumes:
+      # The learner's checkpoints, read-only: `latest` is the run's newest.
+      - checkpoints:/data:ro
+      - results:/results
+    secrets:
+      - thermoloco_token
+    restart: unless-stopped
+
 secrets:
   thermoloco_token:
     file: ${THERMOLOCO_TOKEN_FILE:-./token.txt}
 
 volumes:
   checkpoints:
+  results:

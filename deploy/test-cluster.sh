@@ -2,7 +2,8 @@
 # The compose cluster suite: builds the images, brings up a learner and 2 actors, trains 3
 # iterations, kills one actor container in the middle of an iteration and checks that training goes
 # on and the actor rejoins, restarts the learner container and checks that it resumes from its
-# checkpoint and the actors reconnect by themselves, then tears everything down.
+# checkpoint and the actors reconnect by themselves, evaluates the run's latest checkpoint on the
+# evaluator container through the CLI client, then tears everything down.
 set -euo pipefail
 cd "$(dirname "$0")"
 project=thermoloco-suite
@@ -10,6 +11,8 @@ work=$(mktemp -d)
 export THERMOLOCO_TOKEN_FILE=$work/token.txt
 head -c 24 /dev/urandom | od -An -tx1 | tr -d ' \n' > "$THERMOLOCO_TOKEN_FILE"
 export THERMOLOCO_ACTOR_ENVS=8
+# A free host port for the evaluator (the suite must not collide with a cluster already up).
+export THERMOLOCO_EVALUATOR_PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 export THERMOLOCO_CONFIG_DIR=$work
 compose() { docker-compose -p "$project" -f docker-compose.yml "$@"; }
 cat > "$work/train.toml" <<'TOML'
@@ -72,3 +75,12 @@ expected=$(seq 1 "$(wc -l <<<"$logged")")
 echo "ok: no iteration counted twice"
 wait_until "the actors reconnecting" 60 both_actors
 echo "ok: the learner resumed and the actors reconnected"
+
+# The evaluator beside the learner: the CLI client in the learner container evaluates the run's
+# newest checkpoint over gRPC.
+client() { compose exec -T learner /opt/thermoloco/bin/thermoloco eval "$@" --server http://evaluator:50052 --token-file /run/secrets/thermoloco_token; }
+listed() { local out; out=$(client policies 2>/dev/null) || return 1; grep -q "| latest | nominal" <<<"$out"; }
+wait_until "the evaluator listing the run's latest checkpoint" 60 listed
+walk=$(client walk --policy latest --robots 1 --out /tmp/walk 2>/dev/null)
+grep -q '"mean_speed_error"' <<<"$walk" || { echo "FAILED: the evaluator's walking check: $walk"; exit 1; }
+echo "ok: the evaluator evaluated the run's latest checkpoint"
