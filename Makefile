@@ -7,7 +7,7 @@ PYTHON ?= python3
 TORCH_VERSION := 2.11.0
 TORCH_CACHE ?= $(HOME)/.cache/thermoloco/torch-$(TORCH_VERSION)
 
-.PHONY: setup train test test-unit test-slow test-cluster bench bench-ppo demo fmt lint clippy
+.PHONY: setup train test test-unit test-slow test-cluster python-client bench bench-ppo demo fmt lint clippy
 
 ## libtorch for tch 0.24: torch==2.11.0 from PyPI (the CUDA 13.0 build; CPU by default), installed
 ## once per machine into $(TORCH_CACHE) and reused by every clone.
@@ -37,8 +37,17 @@ test: setup test-unit test-slow test-cluster
 test-unit: setup
 	MKL_CBWR=AUTO,STRICT $(CARGO) test --release --workspace --exclude thermoloco-tests -- --test-threads=1
 
-## The slower suites (fault tests start the real `thermoloco` and `thermoloco-actor` binaries).
-test-slow: setup
+## The Python client of the Evaluator (proto/python), installed into target/py-venv with the
+## grpcio-tools that generated it; fails when the generated code no longer matches the proto.
+PY_VENV ?= target/py-venv
+python-client:
+	@[ -x $(PY_VENV)/bin/python ] || $(PYTHON) -m venv $(PY_VENV)
+	$(PY_VENV)/bin/pip install --quiet --disable-pip-version-check grpcio-tools==1.86.0 ./proto/python
+	PYTHON=$(abspath $(PY_VENV))/bin/python bash proto/python/generate.sh --check
+
+## The slower suites (fault and evaluation tests start the real `thermoloco`, `thermoloco-actor`,
+## `thermoloco-evaluator` binaries and the Python client).
+test-slow: setup python-client
 	$(CARGO) build --release --bins
 	$(CARGO) test --release -p thermoloco-tests -- --test-threads=1
 

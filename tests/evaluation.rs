@@ -49,6 +49,17 @@ fn eval(url: &str, token: &str, args: &[&str]) -> Output {
         .unwrap()
 }
 
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// The interpreter `make python-client` installs the Python client into.
+fn python() -> PathBuf {
+    let path = workspace().join("target/py-venv/bin/python");
+    assert!(path.exists(), "{} is missing: run `make python-client` (make test does)", path.display());
+    path
+}
+
 fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
@@ -108,6 +119,23 @@ fn an_evaluator_process_serves_the_cli_refuses_strangers_and_frees_a_killed_clie
     assert!(std::fs::read_to_string(out.join("tables.md")).unwrap().contains("slope_course"));
     let served: Vec<_> = std::fs::read_dir(dir.join("served")).unwrap().flatten().collect();
     assert_eq!(served.len(), 1, "the evaluator writes one results folder per evaluation");
+
+    // The Python client's example: the same request gives the same numbers as the Rust client's.
+    let python_out = dir.join("python");
+    let example = Command::new(python())
+        .arg(workspace().join("proto/python/examples/terrain_trials.py"))
+        .args(["--server", &format!("127.0.0.1:{port}"), "--token", "sesame", "--policy", "nlp"])
+        .args(trials)
+        .arg("--out")
+        .arg(&python_out)
+        .output()
+        .unwrap();
+    assert!(example.status.success(), "{}", text(&example.stderr));
+    let printed = text(&example.stdout);
+    assert!(printed.contains("nlp: nominal") && printed.contains("Table II"), "{printed}");
+    let from_python: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(python_out.join("result.json")).unwrap()).unwrap();
+    assert_eq!(from_python["reports"]["nlp"], result["reports"]["nlp"]);
 
     let refused = eval(&url, "sesame", &["walk", "--policy", "nlp", "--robots", "0"]);
     assert!(!refused.status.success());
