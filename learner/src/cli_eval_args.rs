@@ -105,6 +105,15 @@ pub(crate) struct LongHorizonArgs {
     /// Every motor's temperature at the start, C.
     #[arg(long, default_value_t = 20.0)]
     motor_c: f32,
+    /// Largest |forward command|, m/s (commands are drawn in [-max, max]).
+    #[arg(long, default_value_t = 2.0)]
+    max_vx: f32,
+    /// Largest |lateral command|, m/s.
+    #[arg(long, default_value_t = 1.0)]
+    max_vy: f32,
+    /// Largest |yaw-rate command|, rad/s.
+    #[arg(long, default_value_t = 2.0)]
+    max_yaw: f32,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -130,6 +139,9 @@ impl LongHorizonArgs {
                 duration_s: Some(self.duration_s),
                 command_interval_s: Some(self.command_interval_s),
                 motor_c: Some(self.motor_c),
+                max_lin_vel_x: Some(self.max_vx),
+                max_lin_vel_y: Some(self.max_vy),
+                max_ang_vel_yaw: Some(self.max_yaw),
                 ..Default::default()
             }),
         }

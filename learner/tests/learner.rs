@@ -281,6 +281,8 @@ fn both_shipped_policies_pass_the_walking_check_on_a_few_robots() {
         let output = std::process::Command::new(env!("CARGO_BIN_EXE_thermoloco"))
             .args(["eval", "walk", "--policy", policy, "--robots", "2", "--json"])
             .arg(&json)
+            .arg("--out")
+            .arg(dir.join("results"))
             .output()
             .unwrap();
         assert!(output.status.success(), "{policy}: {}", String::from_utf8_lossy(&output.stderr));
@@ -324,7 +326,13 @@ fn the_long_horizon_walk_times_the_first_overheat_of_each_robot() {
     let (policy, trained) = thermoloco_eval::load_trained(std::path::Path::new("default")).unwrap();
     let walk = |motor_c: f32| {
         let scenario = LongHorizon { robots: 4, duration_s: 10.0, motor_c, ..LongHorizon::default() };
-        long_horizon::run(&policy, &trained, &scenario, |_| {}).unwrap()
+        let mut seconds = 0;
+        let never = || false;
+        let mut progress = |units: u64| seconds += units;
+        let mut control = thermoloco_eval::scenario::Control::new(2, &never, &mut progress);
+        let report = long_horizon::run(&policy, &trained, &scenario, &mut control).unwrap();
+        assert_eq!(seconds, 10, "one unit of progress per second walked");
+        report
     };
     // From 20 C no motor gets near 60 C in 10 s.
     let cold = walk(20.0);

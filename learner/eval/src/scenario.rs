@@ -57,6 +57,12 @@ pub struct Parameters {
     pub command_interval_s: Option<f32>,
     /// Base height at the start, m (walk: standing on the ground).
     pub spawn_height_m: Option<f32>,
+    /// Largest |forward command| drawn, m/s.
+    pub max_lin_vel_x: Option<f32>,
+    /// Largest |lateral command| drawn, m/s.
+    pub max_lin_vel_y: Option<f32>,
+    /// Largest |yaw-rate command| drawn, rad/s.
+    pub max_ang_vel_yaw: Option<f32>,
 }
 
 /// A checked scenario with all its settings.
@@ -171,8 +177,25 @@ impl Scenario {
                         limits,
                     )?,
                     motor_c: check_temperature("motor_c", parameters.motor_c.unwrap_or(default.motor_c))?,
+                    max_lin_vel_x: check_within(
+                        "max_lin_vel_x",
+                        parameters.max_lin_vel_x,
+                        default.max_lin_vel_x,
+                        (0.0, 3.0),
+                    )?,
+                    max_lin_vel_y: check_within(
+                        "max_lin_vel_y",
+                        parameters.max_lin_vel_y,
+                        default.max_lin_vel_y,
+                        (0.0, 2.0),
+                    )?,
+                    max_ang_vel_yaw: check_within(
+                        "max_ang_vel_yaw",
+                        parameters.max_ang_vel_yaw,
+                        default.max_ang_vel_yaw,
+                        (0.0, 4.0),
+                    )?,
                     seed,
-                    ..default
                 }))
             }
             "step_commands" => {

@@ -111,6 +111,9 @@ pub fn parameters_of(request: &EvaluateRequest) -> Parameters {
         payload_kg: given.payload_kg,
         command_interval_s: given.command_interval_s,
         spawn_height_m: given.spawn_height_m,
+        max_lin_vel_x: given.max_lin_vel_x,
+        max_lin_vel_y: given.max_lin_vel_y,
+        max_ang_vel_yaw: given.max_ang_vel_yaw,
     }
 }
 
