@@ -5,7 +5,7 @@
 //! The scenarios (`scenario`): the walking check (`walk`, with its sweep over a run's checkpoints
 //! and the policy-driven thermal calibration), the paper's long-horizon walk (`long_horizon`), step
 //! commands (`step_commands`) and terrain trials (`terrain_trials`, judged by `outcome`); their
-//! tables and CSVs (`tables`). The Evaluator gRPC service over them (`service`, policies from
+//! tables and CSVs (`tables`) and PNG plots (`plots`, with a bundled font). The Evaluator gRPC service over them (`service`, policies from
 //! `catalog`) and its client (`client`); the binary `thermoloco-evaluator` serves it.
 
 pub mod catalog;
@@ -13,6 +13,7 @@ pub mod client;
 pub mod error;
 pub mod long_horizon;
 pub mod outcome;
+pub mod plots;
 pub mod scenario;
 pub mod service;
 pub mod step_commands;

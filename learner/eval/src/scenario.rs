@@ -356,7 +356,7 @@ pub struct Evaluation {
     pub result_json: String,
     /// `tables.md`'s text.
     pub tables_md: String,
-    /// Every file of the results folder, by name (result.json, tables.md, CSVs).
+    /// Every file of the results folder, by name (result.json, tables.md, CSVs, PNG plots).
     pub files: BTreeMap<String, Vec<u8>>,
 }
 
@@ -375,6 +375,7 @@ pub fn assemble(scenario: &Scenario, reports: &Reports) -> Result<Evaluation> {
     let result_json = serde_json::to_string_pretty(&value).map_err(|error| invalid("report", error.to_string()))?;
     let tables_md = crate::tables::markdown(scenario, reports);
     let mut files = crate::tables::csv_files(scenario, reports);
+    files.extend(crate::plots::png_files(scenario, reports));
     files.insert("result.json".to_string(), result_json.clone().into_bytes());
     files.insert("tables.md".to_string(), tables_md.clone().into_bytes());
     Ok(Evaluation { result_json, tables_md, files })

@@ -59,6 +59,16 @@ fn tiny_trials() -> EvaluationParameters {
     }
 }
 
+/// Decodes a PNG: the expected size, and a good share of pixels drawn on the white background.
+fn assert_png(bytes: &[u8], (width, height): (u32, u32)) {
+    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut pixels).unwrap();
+    assert_eq!((info.width, info.height), (width, height));
+    let drawn = pixels.chunks(3).filter(|pixel| pixel != &[255, 255, 255]).count();
+    assert!(drawn > (width * height / 100) as usize, "{drawn} drawn pixels of {}", width * height);
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn terrain_trials_stream_progress_end_with_the_tables_and_are_deterministic() {
     let served = serve(config()).await;
@@ -82,9 +92,10 @@ async fn terrain_trials_stream_progress_end_with_the_tables_and_are_deterministi
     assert!(first.tables_md.contains("Table II"), "{}", first.tables_md);
     assert!(first.tables_md.contains("| nlp | slope_course | 58 | 2 |"), "{}", first.tables_md);
     let names: Vec<&str> = first.files.iter().map(|file| file.name.as_str()).collect();
-    assert_eq!(names, ["result.json", "tables.md", "trials.csv"]);
-    let csv = String::from_utf8(first.files[2].content.clone()).unwrap();
+    assert_eq!(names, ["outcomes.png", "result.json", "tables.md", "trials.csv"]);
+    let csv = String::from_utf8(first.files[3].content.clone()).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert_png(&first.files[0].content, (1400, 600));
 
     // Kept by id; and the same request gives the same numbers.
     let kept = client.get_result(GetResultRequest { id: first.id }).await.unwrap().into_inner();
@@ -106,14 +117,18 @@ async fn every_scenario_runs_at_a_tiny_size() {
         start_temperatures_c: vec![30.0],
         ..Default::default()
     };
-    for (scenario, parameters, file) in [
-        ("walk", walk, "walk.csv"),
-        ("long_horizon", long, "robots.csv"),
-        ("step_commands", steps, "step_responses.csv"),
+    for (scenario, parameters, file, plot) in [
+        ("walk", walk, "walk.csv", None),
+        ("long_horizon", long, "robots.csv", Some(("long_horizon.png", (900, 650)))),
+        ("step_commands", steps, "step_responses.csv", Some(("step_commands.png", (1500, 380)))),
     ] {
         let result = client::evaluate(&mut client, request(scenario, parameters), |_| {}).await.unwrap();
         assert_eq!(result.scenario, scenario);
         assert!(result.files.iter().any(|found| found.name == file), "{scenario}");
+        if let Some((name, size)) = plot {
+            let png = result.files.iter().find(|found| found.name == name).unwrap_or_else(|| panic!("{name}"));
+            assert_png(&png.content, size);
+        }
         let value: serde_json::Value = serde_json::from_str(&result.result_json).unwrap();
         assert!(value["reports"]["nlp"].is_object(), "{scenario}: {value}");
         assert!(result.tables_md.starts_with("## "), "{scenario}");
