@@ -7,8 +7,10 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 use thermoloco_actor::ActingPolicy;
 use thermoloco_core::TrainConfig;
+use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_envs::terrain::TerrainKind;
-use thermoloco_envs::VecEnv;
+use thermoloco_envs::thermal::Protection;
+use thermoloco_envs::{EnvConfig, VecEnv};
 
 use crate::error::{invalid, EvalError, Result};
 use crate::long_horizon::LongHorizon;
@@ -289,6 +291,31 @@ impl<'a> Control<'a> {
             (self.progress)(units);
         }
     }
+}
+
+/// Holds every env's command at `commands` (forward m/s, lateral m/s, yaw rad/s): never resampled,
+/// never zeroed.
+pub fn hold_commands(env: &mut EnvConfig, [forward, lateral, yaw]: [f32; 3]) {
+    env.commands.lin_vel_x = [forward, forward];
+    env.commands.lin_vel_y = [lateral, lateral];
+    env.commands.ang_vel_yaw = [yaw, yaw];
+    env.commands.zero_below = 0.0;
+    env.commands.resample_interval_s = 1.0e6;
+}
+
+/// The envs of `env` with every motor at `start_c` in `ambient_c` ambient and thermal protection
+/// off, on `threads` threads.
+pub fn envs_from(mut env: EnvConfig, start_c: f32, ambient_c: f32, threads: usize) -> Result<VecEnv> {
+    env.thermal.protection = Protection::Off;
+    env.thermal.initial_motor_c = [start_c, start_c];
+    env.thermal.ambient_c = [ambient_c, ambient_c];
+    env.validate()?;
+    let count = env.num_envs;
+    let mut envs = VecEnv::new(env, threads)?;
+    for index in 0..count {
+        envs.set_temperatures(index, f64::from(ambient_c), &[f64::from(start_c); NUM_JOINTS]);
+    }
+    Ok(envs)
 }
 
 /// One policy step of `envs` with `policy` acting with its means (a residual on its frozen nominal).

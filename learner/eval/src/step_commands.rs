@@ -9,13 +9,11 @@ use thermoloco_actor::ActingPolicy;
 use thermoloco_core::TrainConfig;
 use thermoloco_envs::calibration::yaw_of;
 use thermoloco_envs::config::{RandomizationConfig, SimConfig};
-use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
-use thermoloco_envs::thermal::Protection;
-use thermoloco_envs::{EnvConfig, VecEnv};
+use thermoloco_envs::EnvConfig;
 
 use crate::error::Result;
-use crate::scenario::{step_policy, Control};
+use crate::scenario::{envs_from, hold_commands, step_policy, Control};
 use crate::walk::standing_spawn_height;
 
 /// Settings of the step commands.
@@ -118,8 +116,8 @@ pub fn axis_response(time_s: &[f32], response: &[f32], target: f32, step_s: f32,
     }
 }
 
-/// The envs of one start temperature.
-fn step_env(trained: &TrainConfig, settings: &StepCommands, start_c: f32) -> EnvConfig {
+/// The envs' settings (the start temperature is set by `envs_from`).
+fn step_env(trained: &TrainConfig, settings: &StepCommands) -> EnvConfig {
     let mut env = EnvConfig {
         num_envs: settings.robots,
         seed: settings.seed,
@@ -129,14 +127,7 @@ fn step_env(trained: &TrainConfig, settings: &StepCommands, start_c: f32) -> Env
         spawn_height_m: Some(standing_spawn_height()),
         ..trained.env.clone()
     };
-    env.commands.lin_vel_x = [0.0, 0.0];
-    env.commands.lin_vel_y = [0.0, 0.0];
-    env.commands.ang_vel_yaw = [0.0, 0.0];
-    env.commands.zero_below = 0.0;
-    env.commands.resample_interval_s = 1.0e6;
-    env.thermal.protection = Protection::Off;
-    env.thermal.initial_motor_c = [start_c, start_c];
-    env.thermal.ambient_c = [settings.ambient_c, settings.ambient_c];
+    hold_commands(&mut env, [0.0; 3]);
     env
 }
 
@@ -161,13 +152,9 @@ fn run_one(
     start_c: f32,
     control: &mut Control<'_>,
 ) -> Result<StepRun> {
-    let env = step_env(trained, settings, start_c);
-    env.validate()?;
+    let env = step_env(trained, settings);
     let dt = env.policy_dt();
-    let mut envs = VecEnv::new(env, control.threads)?;
-    for index in 0..settings.robots {
-        envs.set_temperatures(index, f64::from(settings.ambient_c), &[f64::from(start_c); NUM_JOINTS]);
-    }
+    let mut envs = envs_from(env, start_c, settings.ambient_c, control.threads)?;
     let steps = ((settings.before_s + settings.hold_s) / dt).round() as usize;
     let mut time_s = Vec::with_capacity(steps);
     let mut command = vec![Vec::with_capacity(steps); 3];

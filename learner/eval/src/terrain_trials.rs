@@ -13,12 +13,12 @@ use thermoloco_core::TrainConfig;
 use thermoloco_envs::config::{RandomizationConfig, SimConfig};
 use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
-use thermoloco_envs::thermal::{Protection, MOTOR_NAMES};
-use thermoloco_envs::{EndReason, EnvConfig, VecEnv};
+use thermoloco_envs::thermal::MOTOR_NAMES;
+use thermoloco_envs::{EndReason, EnvConfig};
 
 use crate::error::Result;
 use crate::outcome::{Outcome, TrialRules, TrialSample, TrialTracker};
-use crate::scenario::{step_policy, Control};
+use crate::scenario::{envs_from, hold_commands, step_policy, Control};
 
 /// Settings of the terrain trials.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -171,8 +171,8 @@ impl TerrainTrialsReport {
     }
 }
 
-/// The envs of one course and start temperature.
-fn trial_env(trained: &TrainConfig, settings: &TerrainTrials, terrain: TerrainKind, start_c: f32) -> EnvConfig {
+/// The envs' settings on one course (the start temperature is set by `envs_from`).
+fn trial_env(trained: &TrainConfig, settings: &TerrainTrials, terrain: TerrainKind) -> EnvConfig {
     let mut env = EnvConfig {
         num_envs: settings.trials,
         seed: settings.seed,
@@ -187,13 +187,7 @@ fn trial_env(trained: &TrainConfig, settings: &TerrainTrials, terrain: TerrainKi
         sim: SimConfig { episode_length_s: RULES.time_limit_s + 10.0, ..trained.env.sim.clone() },
         ..trained.env.clone()
     };
-    env.commands.lin_vel_x = [settings.speed, settings.speed];
-    env.commands.lin_vel_y = [0.0, 0.0];
-    env.commands.ang_vel_yaw = [0.0, 0.0];
-    env.commands.zero_below = 0.0;
-    env.thermal.protection = Protection::Off;
-    env.thermal.initial_motor_c = [start_c, start_c];
-    env.thermal.ambient_c = [settings.ambient_c, settings.ambient_c];
+    hold_commands(&mut env, [settings.speed, 0.0, 0.0]);
     env
 }
 
@@ -223,13 +217,9 @@ fn run_group(
     start_c: f32,
     control: &mut Control<'_>,
 ) -> Result<Vec<TrialRecord>> {
-    let env = trial_env(trained, settings, terrain, start_c);
-    env.validate()?;
+    let env = trial_env(trained, settings, terrain);
     let dt = env.policy_dt();
-    let mut envs = VecEnv::new(env, control.threads)?;
-    for index in 0..settings.trials {
-        envs.set_temperatures(index, f64::from(settings.ambient_c), &[f64::from(start_c); NUM_JOINTS]);
-    }
+    let mut envs = envs_from(env, start_c, settings.ambient_c, control.threads)?;
     let starts: Vec<_> = envs.envs().iter().map(|env| env.world().base_state().position).collect();
     let mut trackers = vec![TrialTracker::new(start_c); settings.trials];
     let steps = (RULES.time_limit_s / dt).ceil() as usize;
