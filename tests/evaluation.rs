@@ -137,12 +137,31 @@ fn an_evaluator_process_serves_the_cli_refuses_strangers_and_frees_a_killed_clie
         serde_json::from_str(&std::fs::read_to_string(python_out.join("result.json")).unwrap()).unwrap();
     assert_eq!(from_python["reports"]["nlp"], result["reports"]["nlp"]);
 
+    // Every scenario through the Python client, at a tiny size.
+    let every = Command::new(python())
+        .arg(workspace().join("proto/python/examples/every_scenario.py"))
+        .args(["--server", &format!("127.0.0.1:{port}"), "--token", "sesame", "--policy", "nlp"])
+        .output()
+        .unwrap();
+    assert!(every.status.success(), "{}", text(&every.stderr));
+    let lines: Vec<serde_json::Value> =
+        text(&every.stdout).lines().map(|line| serde_json::from_str(line).unwrap()).collect();
+    let scenarios: Vec<&str> = lines.iter().filter_map(|line| line["scenario"].as_str()).collect();
+    assert_eq!(scenarios, ["walk", "long_horizon", "step_commands", "terrain_trials"]);
+    for line in &lines[..4] {
+        assert!(line["report"].is_object() && line["files"].as_array().unwrap().len() >= 3, "{line}");
+    }
+    assert_eq!(lines[4]["refused"], "StatusCode.NOT_FOUND", "{}", lines[4]);
+
     let refused = eval(&url, "sesame", &["walk", "--policy", "nlp", "--robots", "0"]);
     assert!(!refused.status.success());
     assert!(text(&refused.stderr).contains("robots"), "{}", text(&refused.stderr));
 
     // One slot: a long evaluation holds it, a second call is refused, and killing the first
     // client frees it.
+    let log = dir.join("evaluator.log");
+    let trials_started = || std::fs::read_to_string(&log).unwrap().matches("\"terrain_trials\"").count();
+    let before = trials_started();
     let mut long = Killed(
         Command::new(binary("thermoloco"))
             .args([
@@ -167,8 +186,7 @@ fn an_evaluator_process_serves_the_cli_refuses_strangers_and_frees_a_killed_clie
     let walk_out = dir.join("walk");
     let walk = ["walk", "--policy", "nlp", "--robots", "1", "--out", walk_out.to_str().unwrap()];
     let started = Instant::now();
-    let log = dir.join("evaluator.log");
-    while std::fs::read_to_string(&log).unwrap().matches("\"terrain_trials\"").count() < 2 {
+    while trials_started() <= before {
         assert!(started.elapsed() < Duration::from_secs(30), "the long evaluation never started");
         std::thread::sleep(Duration::from_millis(100));
     }

@@ -165,8 +165,10 @@ impl EvaluatorService {
         Ok((id, cancelled, SlotGuard { service: self.clone(), id }))
     }
 
-    /// Runs a job on the calling (blocking) thread and sends its progress and result.
-    fn run_job(&self, job: Job) {
+    /// Runs a job on the calling (blocking) thread and sends its progress and result; the slot is
+    /// freed before the last message, so a client's next call never finds its own evaluation still
+    /// holding it.
+    fn run_job(&self, job: Job, slot: SlotGuard) {
         let total = job.scenario.units_per_policy() * job.policies.len() as u64;
         let sender = job.sender.clone();
         let is_cancelled = || job.cancelled.load(Ordering::Relaxed) || sender.is_closed();
@@ -194,6 +196,7 @@ impl EvaluatorService {
                 Ok(report) => reports.push((name.clone(), report)),
                 Err(error) => {
                     tracing::info!(id = job.id, %error, "evaluation ended early");
+                    drop(slot);
                     let _ = sender.blocking_send(Err(status(&error)));
                     return;
                 }
@@ -210,6 +213,7 @@ impl EvaluatorService {
         let result = match result {
             Ok(result) => result,
             Err(error) => {
+                drop(slot);
                 let _ = sender.blocking_send(Err(status(&error)));
                 return;
             }
@@ -223,6 +227,7 @@ impl EvaluatorService {
             }
         }
         tracing::info!(id = job.id, scenario = %result.scenario, "evaluation finished");
+        drop(slot);
         let _ = sender.blocking_send(Ok(EvaluateProgress {
             id: job.id,
             done: total,
@@ -306,10 +311,7 @@ impl Evaluator for EvaluatorHandle {
         let started = EvaluateProgress { id, done: 0, total, message: "started".to_string(), result: None };
         let _ = sender.try_send(Ok(started));
         let job = Job { id, scenario, policies, cancelled, sender };
-        tokio::task::spawn_blocking(move || {
-            let _guard = guard;
-            service.run_job(job);
-        });
+        tokio::task::spawn_blocking(move || service.run_job(job, guard));
         Ok(Response::new(ReceiverStream::new(receiver)))
     }
 
