@@ -157,8 +157,8 @@ fn run_one(
     let mut envs = envs_from(env, start_c, settings.ambient_c, control.threads)?;
     let steps = ((settings.before_s + settings.hold_s) / dt).round() as usize;
     let mut time_s = Vec::with_capacity(steps);
-    let mut command = vec![Vec::with_capacity(steps); 3];
-    let mut response = vec![Vec::with_capacity(steps); 3];
+    let mut command: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(steps)).collect();
+    let mut response: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(steps)).collect();
     let mut fallen = vec![false; settings.robots];
     for step in 0..steps {
         control.check_cancelled()?;
