@@ -86,3 +86,45 @@ fn tls_serves_trusting_actors_and_refuses_everyone_else() {
     runtime.block_on(async { tokio::time::timeout(Duration::from_secs(10), actor).await }).unwrap().unwrap().unwrap();
     let _ = std::fs::remove_dir_all(&config.run_dir);
 }
+
+#[test]
+fn the_evaluator_beside_the_learner_serves_the_same_tls_and_token() {
+    let config = smoke("tls-evaluator");
+    let (certificate_pem, key_pem) = self_signed();
+    let tls = ServerTls { certificate_pem: certificate_pem.clone(), key_pem };
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let slot = Arc::new(HubSlot::default());
+    slot.install(Hub::for_stage(&config));
+    let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0")).unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let evaluator = thermoloco_eval::service::EvaluatorService::new(Default::default());
+    let limit = config.remote.max_message_bytes;
+    runtime.spawn(service::serve_with_evaluator(
+        listener,
+        slot,
+        "sesame".into(),
+        Some(tls),
+        limit,
+        Some(evaluator),
+        std::future::pending(),
+    ));
+    let url = format!("https://127.0.0.1:{port}");
+    let trusted = ClientTls { ca_pem: certificate_pem, domain: Some("localhost".into()) };
+    runtime.block_on(async {
+        use thermoloco_eval::client as evaluator_client;
+        let mut client = evaluator_client::connect(&url, "sesame", Some(&trusted)).await.unwrap();
+        let names: Vec<String> =
+            evaluator_client::list_policies(&mut client).await.unwrap().into_iter().map(|policy| policy.name).collect();
+        assert_eq!(names, ["default", "nlp"]);
+        let mut stranger = evaluator_client::connect(&url, "open", Some(&trusted)).await.unwrap();
+        let refused = evaluator_client::list_policies(&mut stranger).await.unwrap_err();
+        let evaluator_client::ClientError::Status(status) = refused else { panic!("{refused}") };
+        assert_eq!(status.code(), tonic::Code::Unauthenticated);
+        let plain = evaluator_client::connect(&format!("http://127.0.0.1:{port}"), "sesame", None).await;
+        let plain_listing = match plain {
+            Ok(mut client) => evaluator_client::list_policies(&mut client).await.map(|_| ()),
+            Err(error) => Err(error),
+        };
+        assert!(plain_listing.is_err(), "a plain-text client gets nothing from a TLS port");
+    });
+}
