@@ -176,6 +176,7 @@ pub struct Env {
     episode_step: u32,
     steps_since_push: u32,
     external_force: Vector,
+    payload_kg: f32,
     q: [f32; NUM_JOINTS],
     dq: [f32; NUM_JOINTS],
     dq_last: [f32; NUM_JOINTS],
@@ -243,6 +244,7 @@ impl Env {
             episode_step: 0,
             steps_since_push: 0,
             external_force: Vector::ZERO,
+            payload_kg: 0.0,
             q: [0.0; NUM_JOINTS],
             dq: [0.0; NUM_JOINTS],
             dq_last: [0.0; NUM_JOINTS],
@@ -284,6 +286,16 @@ impl Env {
     /// Number of physics blow-ups this env has recovered from.
     pub fn blow_ups(&self) -> u64 {
         self.blow_ups
+    }
+
+    /// The payload on the base this episode drew, kg.
+    pub fn payload_kg(&self) -> f32 {
+        self.payload_kg
+    }
+
+    /// The persistent force on the base this episode drew, N (world frame).
+    pub fn external_force_n(&self) -> [f32; 3] {
+        [self.external_force.x, self.external_force.y, self.external_force.z]
     }
 
     /// Current velocity command (vx m/s, vy m/s, yaw rate rad/s).
@@ -374,6 +386,7 @@ impl Env {
         );
         let added_mass = sample(&mut self.rng, randomization.added_mass_kg);
         self.robot.set_base_payload(world, added_mass, com_shift);
+        self.payload_kg = added_mass;
         let force = randomization.external_force_n;
         self.external_force = Vector::new(
             sample(&mut self.rng, [-force, force]),

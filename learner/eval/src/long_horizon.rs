@@ -64,6 +64,14 @@ pub struct RobotWalk {
     pub peak_c: f32,
     /// Mean planar velocity-tracking error |v_xy - command_xy| while it walked, m/s.
     pub mean_lin_vel_error: f32,
+    /// Its payload, kg.
+    pub payload_kg: f32,
+    /// The magnitude of its persistent base force, N.
+    pub force_n: f32,
+    /// Its command when the walk ended (its fall, or the end): vx m/s, vy m/s, yaw rad/s.
+    pub last_command: [f32; 3],
+    /// Why its episode ended early (`base_contact`, `link_contact`, `tilt`, `blow_up`), if it fell.
+    pub fall_reason: Option<String>,
 }
 
 /// What the long-horizon walk reports.
@@ -91,8 +99,12 @@ pub struct LongHorizonReport {
 #[derive(Default)]
 struct Tracker {
     fell_s: Option<f32>,
+    fall_reason: Option<String>,
     error_sum: f64,
     error_steps: usize,
+    payload_kg: f32,
+    force_n: f32,
+    last_command: [f32; 3],
 }
 
 /// The walk's envs: the trained physics, control, observations and rewards; nearly flat ground;
@@ -139,12 +151,26 @@ pub fn run(
     let mut worker = RolloutWorker::new(envs, scenario.seed);
     let chunk = (1.0 / dt).round().max(1.0) as usize;
     let chunks = (scenario.duration_s / (chunk as f32 * dt)).ceil() as usize;
-    let mut trackers: Vec<Tracker> = (0..scenario.robots).map(|_| Tracker::default()).collect();
+    let mut trackers: Vec<Tracker> = worker
+        .envs
+        .envs()
+        .iter()
+        .map(|env| Tracker {
+            payload_kg: env.payload_kg(),
+            force_n: env.external_force_n().iter().map(|part| part * part).sum::<f32>().sqrt(),
+            ..Tracker::default()
+        })
+        .collect();
     let mut outcomes: Vec<Option<RobotWalk>> = vec![None; scenario.robots];
     let mut hottest_every_10s = Vec::new();
     let mut seconds_reported = 0u64;
     for index in 0..chunks {
         control.check_cancelled()?;
+        for (tracker, env) in trackers.iter_mut().zip(worker.envs.envs()) {
+            if tracker.fell_s.is_none() {
+                tracker.last_command = env.commands();
+            }
+        }
         let rollout = act(policy, &mut worker, chunk)?;
         let start_s = (index * chunk) as f32 * dt;
         let critic = layout.critic_size;
@@ -201,6 +227,7 @@ fn record_falls(
                 continue;
             }
             trackers[robot].fell_s = Some(start_s + (step + 1) as f32 * dt);
+            trackers[robot].fall_reason = Some(thermoloco_actor::wire::reason_name(report.reason).to_string());
             outcomes[robot] =
                 Some(robot_walk(report.first_overheat, report.peak_motor_temperature_c, &trackers[robot]));
         }
@@ -218,6 +245,10 @@ fn robot_walk(
         fell_s: tracker.fell_s,
         peak_c,
         mean_lin_vel_error: (tracker.error_sum / tracker.error_steps.max(1) as f64) as f32,
+        payload_kg: tracker.payload_kg,
+        force_n: tracker.force_n,
+        last_command: tracker.last_command,
+        fall_reason: tracker.fall_reason.clone(),
     }
 }
 
@@ -265,7 +296,17 @@ mod tests {
     use super::*;
 
     fn walk(first_overheat_s: Option<f32>) -> RobotWalk {
-        RobotWalk { first_overheat_s, overheated_motor: None, fell_s: None, peak_c: 0.0, mean_lin_vel_error: 0.1 }
+        RobotWalk {
+            first_overheat_s,
+            overheated_motor: None,
+            fell_s: None,
+            peak_c: 0.0,
+            mean_lin_vel_error: 0.1,
+            payload_kg: 0.0,
+            force_n: 0.0,
+            last_command: [0.0; 3],
+            fall_reason: None,
+        }
     }
 
     #[test]

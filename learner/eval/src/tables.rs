@@ -14,7 +14,10 @@ pub fn markdown(scenario: &Scenario, reports: &Reports) -> String {
     let mut text = String::new();
     match scenario {
         Scenario::Walk(_) => walk_table(&mut text, reports),
-        Scenario::LongHorizon(_) => long_horizon_table(&mut text, reports),
+        Scenario::LongHorizon(_) => {
+            long_horizon_table(&mut text, reports);
+            falls_table(&mut text, reports);
+        }
         Scenario::StepCommands(_) => step_table(&mut text, reports),
         Scenario::TerrainTrials(settings) => {
             let trials: Vec<(&str, &TerrainTrialsReport)> = reports
@@ -65,6 +68,37 @@ fn long_horizon_table(text: &mut String, reports: &Reports) {
                 Spread::cell(Spread::of(&peaks))
             );
         }
+    }
+}
+
+/// The falls of the long-horizon walk by the robot's payload, base force, last command and time:
+/// the share of robots in each half of each range that fell.
+fn falls_table(text: &mut String, reports: &Reports) {
+    text.push_str(
+        "\n## Long-horizon walk: who falls\n\n| policy | by | lower half | upper half |\n|---|---|---|---|\n",
+    );
+    for (name, report) in reports {
+        let PolicyReport::LongHorizon(report) = report else { continue };
+        let duration = report.scenario.duration_s;
+        let splits: [(&str, f32, fn(&crate::long_horizon::RobotWalk) -> f32); 4] = [
+            ("payload, kg (split at 2.5)", 2.5, |robot| robot.payload_kg),
+            ("base force, N (split at 30)", 30.0, |robot| robot.force_n),
+            ("last planar speed command, m/s (split at 1)", 1.0, |robot| {
+                robot.last_command[0].hypot(robot.last_command[1])
+            }),
+            ("last yaw-rate command magnitude, rad/s (split at 1)", 1.0, |robot| robot.last_command[2].abs()),
+        ];
+        for (label, split, value) in splits {
+            let share = |upper: bool| {
+                let group: Vec<_> = report.robots.iter().filter(|robot| (value(robot) >= split) == upper).collect();
+                let fell = group.iter().filter(|robot| robot.fell_s.is_some()).count();
+                format!("{fell} of {}", group.len())
+            };
+            let _ = writeln!(text, "| {name} | {label} | {} | {} |", share(false), share(true));
+        }
+        let early = report.robots.iter().filter(|robot| robot.fell_s.is_some_and(|time| time < duration / 2.0)).count();
+        let late = report.robots.iter().filter(|robot| robot.fell_s.is_some_and(|time| time >= duration / 2.0)).count();
+        let _ = writeln!(text, "| {name} | time of the fall (split at {:.0} s) | {early} | {late} |", duration / 2.0);
     }
 }
 
@@ -164,18 +198,24 @@ pub fn csv_files(scenario: &Scenario, reports: &Reports) -> BTreeMap<String, Vec
             files.insert("walk.csv".to_string(), text.into_bytes());
         }
         Scenario::LongHorizon(_) => {
-            text.push_str("policy,robot,peak_c,mean_lin_vel_error,first_overheat_s,overheated_motor,fell_s\n");
+            text.push_str("policy,robot,peak_c,mean_lin_vel_error,first_overheat_s,overheated_motor,fell_s,fall_reason,payload_kg,force_n,last_vx,last_vy,last_yaw\n");
             for (name, report) in reports {
                 if let PolicyReport::LongHorizon(report) = report {
                     for (index, robot) in report.robots.iter().enumerate() {
                         let _ = writeln!(
                             text,
-                            "{name},{index},{},{},{},{},{}",
+                            "{name},{index},{},{},{},{},{},{},{},{},{},{},{}",
                             robot.peak_c,
                             robot.mean_lin_vel_error,
                             option(robot.first_overheat_s),
                             robot.overheated_motor.as_deref().unwrap_or(""),
-                            option(robot.fell_s)
+                            option(robot.fell_s),
+                            robot.fall_reason.as_deref().unwrap_or(""),
+                            robot.payload_kg,
+                            robot.force_n,
+                            robot.last_command[0],
+                            robot.last_command[1],
+                            robot.last_command[2]
                         );
                     }
                 }
