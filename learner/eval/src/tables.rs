@@ -71,6 +71,9 @@ fn long_horizon_table(text: &mut String, reports: &Reports) {
     }
 }
 
+/// One figure of a robot's walk (its payload, force, command).
+type RobotFigure = fn(&crate::long_horizon::RobotWalk) -> f32;
+
 /// The falls of the long-horizon walk by the robot's payload, base force, last command and time:
 /// the share of robots in each half of each range that fell.
 fn falls_table(text: &mut String, reports: &Reports) {
@@ -80,7 +83,7 @@ fn falls_table(text: &mut String, reports: &Reports) {
     for (name, report) in reports {
         let PolicyReport::LongHorizon(report) = report else { continue };
         let duration = report.scenario.duration_s;
-        let splits: [(&str, f32, fn(&crate::long_horizon::RobotWalk) -> f32); 4] = [
+        let splits: [(&str, f32, RobotFigure); 4] = [
             ("payload, kg (split at 2.5)", 2.5, |robot| robot.payload_kg),
             ("base force, N (split at 30)", 30.0, |robot| robot.force_n),
             ("last planar speed command, m/s (split at 1)", 1.0, |robot| {
