@@ -145,13 +145,20 @@ impl Catalog {
             let (policy, trained) = trained_of(&loaded)?;
             return Ok((policy, trained, found));
         }
+        if let Some(provenance) = policies::provenance(name) {
+            // A shipped name: load it once, without listing (and verifying) every policy first.
+            let loaded = policies::load(Path::new(name))?;
+            let found = entry(name.to_string(), &loaded.meta, first_line(provenance), true, None);
+            let (policy, trained) = trained_of(&loaded)?;
+            return Ok((policy, trained, found));
+        }
         let Some(found) = self.list().into_iter().find(|entry| entry.name == name) else {
             return Err(EvalError::NotFound { what: "policy".to_string(), name: name.to_string() });
         };
-        let loaded = match &found.path {
-            Some(path) => checkpoint::load(path)?,
-            None => policies::load(Path::new(&found.name))?,
+        let Some(path) = &found.path else {
+            return Err(EvalError::NotFound { what: "policy".to_string(), name: name.to_string() });
         };
+        let loaded = checkpoint::load(path)?;
         let (policy, trained) = trained_of(&loaded)?;
         Ok((policy, trained, found))
     }

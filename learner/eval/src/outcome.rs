@@ -207,16 +207,7 @@ impl TrialTracker {
 mod tests {
     use super::*;
 
-    const RULES: TrialRules = TrialRules {
-        cross_progress_m: 7.5,
-        course_start_m: 1.5,
-        time_limit_s: 30.0,
-        stuck_window_s: 10.0,
-        stuck_progress_m: 0.5,
-        corridor_half_width_m: 0.5,
-        max_turn_deg: 45.0,
-        max_temperature_c: 60.0,
-    };
+    use crate::terrain_trials::RULES;
 
     /// Runs a synthetic trajectory at 50 Hz: `speed` m/s forward, `lateral(t)`, `turn(t)`,
     /// `hottest(t)`, falling at `fall_s`.
