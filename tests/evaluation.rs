@@ -147,11 +147,11 @@ fn an_evaluator_process_serves_the_cli_refuses_strangers_and_frees_a_killed_clie
     let lines: Vec<serde_json::Value> =
         text(&every.stdout).lines().map(|line| serde_json::from_str(line).unwrap()).collect();
     let scenarios: Vec<&str> = lines.iter().filter_map(|line| line["scenario"].as_str()).collect();
-    assert_eq!(scenarios, ["walk", "long_horizon", "step_commands", "terrain_trials"]);
-    for line in &lines[..4] {
+    assert_eq!(scenarios, ["walk", "long_horizon", "step_commands", "terrain_trials", "long_course"]);
+    for line in &lines[..5] {
         assert!(line["report"].is_object() && line["files"].as_array().unwrap().len() >= 3, "{line}");
     }
-    assert_eq!(lines[4]["refused"], "StatusCode.NOT_FOUND", "{}", lines[4]);
+    assert_eq!(lines[5]["refused"], "StatusCode.NOT_FOUND", "{}", lines[5]);
 
     let refused = eval(&url, "sesame", &["walk", "--policy", "nlp", "--robots", "0"]);
     assert!(!refused.status.success());

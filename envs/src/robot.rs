@@ -72,6 +72,15 @@ pub struct JointDescription {
     pub torque_limit: f32,
     /// Velocity limit, rad/s (recorded for evaluations and the thermal model's friction heat).
     pub velocity_limit: f32,
+    /// Viscous joint damping, N m s/rad (0 when the file gives none).
+    #[serde(default)]
+    pub damping: f32,
+    /// Rotor inertia reflected through the gearbox, kg m^2, added to the link about the joint axis.
+    #[serde(default)]
+    pub armature: f32,
+    /// Coulomb joint friction, N m (0 when the file gives none).
+    #[serde(default)]
+    pub friction: f32,
 }
 
 /// Mass properties and collision shapes of the floating base.
@@ -202,6 +211,16 @@ impl RobotDescription {
         (0..self.feet.len()).map(lowest_point).fold(0.0, f32::max)
     }
 
+    /// The same robot with frictionless, undamped joints and no rotor inertia (`sim.joint_losses = false`).
+    pub fn without_joint_losses(mut self) -> Self {
+        for link in &mut self.links {
+            link.joint.damping = 0.0;
+            link.joint.armature = 0.0;
+            link.joint.friction = 0.0;
+        }
+        self
+    }
+
     /// Index of the link that carries foot `foot_index`.
     pub fn foot_link_index(&self, foot_index: usize) -> usize {
         let link = &self.feet[foot_index].link;
@@ -230,6 +249,13 @@ impl RobotDescription {
             }
             if !(link.joint.lower < link.joint.upper) {
                 return Err(EnvError::InvalidRobot(format!("joint `{}` has lower >= upper", link.joint.name)));
+            }
+            let losses = [link.joint.damping, link.joint.armature, link.joint.friction];
+            if losses.iter().any(|value| !(value.is_finite() && *value >= 0.0)) {
+                return Err(EnvError::InvalidRobot(format!(
+                    "joint `{}` needs non-negative damping, armature and friction",
+                    link.joint.name
+                )));
             }
             if !(link.mass > 0.0) || !(link.joint.torque_limit > 0.0) {
                 return Err(EnvError::InvalidRobot(format!(
@@ -270,13 +296,28 @@ mod tests {
         for link in &robot.links {
             assert_eq!(link.joint.torque_limit, 33.5);
             assert_eq!(link.joint.velocity_limit, 21.0);
+            // Menagerie's joint losses: damping 2 (abduction 1), armature 0.01, frictionloss 0.2.
+            let damping = if link.joint.name.ends_with("hip_joint") { 1.0 } else { 2.0 };
+            assert_eq!((link.joint.damping, link.joint.armature, link.joint.friction), (damping, 0.01, 0.2));
         }
+        let lossless = robot.clone().without_joint_losses();
+        assert!(lossless
+            .links
+            .iter()
+            .all(|link| { (link.joint.damping, link.joint.armature, link.joint.friction) == (0.0, 0.0, 0.0) }));
         let q0 = robot.default_joint_positions();
         assert_eq!(&q0[0..3], &[0.1, 0.8, -1.5]);
         assert_eq!(&q0[3..6], &[-0.1, 0.8, -1.5]);
         assert_eq!(&q0[6..9], &[0.1, 1.0, -1.5]);
         assert_eq!(robot.parent_index(2), Some(1));
         assert_eq!(robot.parent_index(0), None);
+    }
+
+    #[test]
+    fn negative_joint_losses_are_refused_with_the_joint_named() {
+        let text = A1_TOML.replacen("friction = 0.2", "friction = -0.2", 1);
+        let error = RobotDescription::from_toml_str(&text).unwrap_err().to_string();
+        assert!(error.contains("FL_hip_joint") && error.contains("friction"), "{error}");
     }
 
     #[test]

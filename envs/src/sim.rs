@@ -65,6 +65,10 @@ pub struct Robot {
     axes: Vec<Vector>,
     origins: Vec<Vector>,
     torque_limits: Vec<f32>,
+    /// The joint of each link.
+    joints: Vec<ImpulseJointHandle>,
+    /// Whether each joint has a damping motor (the robot file gives it damping).
+    damped: Vec<bool>,
     trunk_collider: ColliderHandle,
     foot_colliders: Vec<ColliderHandle>,
     foot_links: Vec<usize>,
@@ -121,10 +125,17 @@ impl Robot {
         }
 
         let mut links = Vec::new();
+        let mut joint_handles = Vec::new();
         let mut parents = Vec::new();
         let mut link_colliders = Vec::new();
         for (index, link) in robot.links.iter().enumerate() {
-            let mut mass = MassProperties::new(vec3(link.com), link.mass, vec3(link.inertia));
+            // The rotor's reflected inertia about the joint axis (massless, so where the axis passes
+            // does not matter; exact for the A1, whose joint axes are principal axes of the link).
+            let armature = link.joint.armature;
+            let axis = link.joint.axis;
+            let inertia =
+                [0, 1, 2].map(|component| link.inertia[component] + armature * axis[component] * axis[component]);
+            let mut mass = MassProperties::new(vec3(link.com), link.mass, vec3(inertia));
             for foot in robot.feet.iter().filter(|foot| foot.link == link.name) {
                 let inertia = 0.4 * foot.mass * foot.radius * foot.radius;
                 mass += MassProperties::new(vec3(foot.offset), foot.mass, Vector::splat(inertia));
@@ -139,12 +150,18 @@ impl Robot {
             link_colliders.push(own);
             let parent = robot.parent_index(index);
             let parent_body = parent.map_or(base, |parent_index: usize| links[parent_index]);
-            let joint = RevoluteJointBuilder::new(vec3(link.joint.axis))
+            let mut joint = RevoluteJointBuilder::new(vec3(link.joint.axis))
                 .local_anchor1(vec3(link.joint.origin))
                 .local_anchor2(Vector::ZERO)
                 .limits([link.joint.lower, link.joint.upper])
                 .contacts_enabled(false);
-            world.insert_impulse_joint(parent_body, body, joint);
+            if link.joint.damping > 0.0 {
+                // Viscous damping as a velocity motor (target 0) in the constraint solver, which
+                // integrates it implicitly, as MuJoCo does: explicit damping torques of 2 N m s/rad
+                // on top of the PD's kd make the hip oscillate at the 5 ms step (measured).
+                joint = joint.motor_model(MotorModel::ForceBased).motor_velocity(0.0, link.joint.damping);
+            }
+            joint_handles.push(world.insert_impulse_joint(parent_body, body, joint));
             links.push(body);
             parents.push(parent);
         }
@@ -163,6 +180,8 @@ impl Robot {
         let inserted = Self {
             base,
             links,
+            damped: robot.links.iter().map(|link| link.joint.damping > 0.0).collect(),
+            joints: joint_handles,
             parents,
             axes: robot.links.iter().map(|link| vec3(link.joint.axis)).collect(),
             origins: robot.links.iter().map(|link| vec3(link.joint.origin)).collect(),
@@ -245,8 +264,24 @@ impl Robot {
         }
     }
 
-    /// Applies joint torques (N m, clipped at the limits, written back clipped) and a base force (N) for the next step.
-    pub fn apply_torques(&self, world: &mut PhysicsWorld, torques: &mut [f32], base_force: Vector) {
+    /// Sets each damped joint's viscous damping, N m s/rad, shape [12] (joints without damping in
+    /// the robot file keep none).
+    pub fn set_joint_damping(&self, world: &mut PhysicsWorld, damping: &[f32]) {
+        for ((handle, damped), value) in self.joints.iter().zip(&self.damped).zip(damping) {
+            if !*damped {
+                continue;
+            }
+            if let Some(joint) = world.impulse_joints.get_mut(*handle, false) {
+                joint.data.set_motor_velocity(JointAxis::AngX, 0.0, *value);
+            }
+        }
+    }
+
+    /// Applies joint motor torques (N m, clipped at the limits, written back clipped), the joints'
+    /// passive loss torques (N m, not clipped: they are not the motor's) and a base force (N) for
+    /// the next step.
+    pub fn apply_torques(&self, world: &mut PhysicsWorld, torques: &mut [f32], losses: &[f32], base_force: Vector) {
+        debug_assert_eq!(torques.len(), losses.len());
         for body in [self.base].iter().chain(self.links.iter()) {
             let body = &mut world.bodies[*body];
             body.reset_forces(false);
@@ -258,7 +293,7 @@ impl Robot {
             torques[index] = torques[index].clamp(-limit, limit);
             let parent_index = self.parents[index];
             let axis_world = self.rotation_of(world, parent_index) * self.axes[index];
-            let torque = axis_world * torques[index];
+            let torque = axis_world * (torques[index] + losses[index]);
             world.bodies[self.links[index]].add_torque(torque, false);
             let parent_handle = parent_index.map_or(self.base, |parent| self.links[parent]);
             world.bodies[parent_handle].add_torque(-torque, false);

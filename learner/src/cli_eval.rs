@@ -12,7 +12,7 @@ use thermoloco_eval::service::{write_result_folder, EvaluatorConfig};
 use thermoloco_proto::transport::{read_token_file, ClientTls};
 use thermoloco_proto::v1::{EvaluateRequest, EvaluationResult};
 
-use crate::cli_eval_args::{LongHorizonArgs, ServerArgs, StepArgs, TrialsArgs, WalkArgs};
+use crate::cli_eval_args::{CourseArgs, LongHorizonArgs, OutputArgs, ServerArgs, StepArgs, TrialsArgs, WalkArgs};
 
 /// `thermoloco eval`: evaluations of trained policies.
 #[derive(Subcommand, Debug)]
@@ -29,6 +29,9 @@ pub(crate) enum EvalCommand {
     StepCommands(StepArgs),
     /// Terrain traversal trials (Fig. 7, Table II): stairs and slope courses, 3 kg, 1 m/s, from 30, 50, 58 C.
     TerrainTrials(TrialsArgs),
+    /// The long course (Fig. 8): 650 m of flat, rough, slope and stairs ground up and down, 3 kg,
+    /// 1 m/s with a heading controller, torque cut above 60 C; overheats, falls, the residual's RMS.
+    LongCourse(CourseArgs),
     /// The policies an evaluator can evaluate.
     Policies(ServerArgs),
 }
@@ -39,29 +42,26 @@ pub(crate) fn run(command: EvalCommand) -> anyhow::Result<()> {
         EvalCommand::Sweep(args) => crate::cli_eval_args::eval_sweep(&args),
         EvalCommand::Policies(server) => list_policies(&server),
         EvalCommand::Walk(args) => {
-            let result = evaluate(&args.server, args.request(), args.out.as_deref())?;
+            let result = evaluate(&args.output, args.request())?;
             let report = single_report(&result)?;
-            crate::write_report(&report, args.json.as_deref())
+            crate::write_report(&report, args.output.json.as_deref())
         }
         EvalCommand::LongHorizon(args) => {
-            let result = evaluate(&args.server, args.request(), args.out.as_deref())?;
+            let result = evaluate(&args.output, args.request())?;
             println!("{}", result.tables_md);
-            write_json(&single_report(&result)?, args.json.as_deref())
+            write_json(&single_report(&result)?, args.output.json.as_deref())
         }
-        EvalCommand::StepCommands(args) => {
-            finish(evaluate(&args.server, args.request()?, args.out.as_deref())?, args.json.as_deref())
-        }
-        EvalCommand::TerrainTrials(args) => {
-            finish(evaluate(&args.server, args.request()?, args.out.as_deref())?, args.json.as_deref())
-        }
+        EvalCommand::StepCommands(args) => finish(evaluate(&args.output, args.request()?)?, &args.output),
+        EvalCommand::TerrainTrials(args) => finish(evaluate(&args.output, args.request()?)?, &args.output),
+        EvalCommand::LongCourse(args) => finish(evaluate(&args.output, args.request())?, &args.output),
     }
 }
 
 /// Prints the tables and writes the whole result as JSON when asked.
-fn finish(result: EvaluationResult, json: Option<&Path>) -> anyhow::Result<()> {
+fn finish(result: EvaluationResult, output: &OutputArgs) -> anyhow::Result<()> {
     println!("{}", result.tables_md);
     let value: serde_json::Value = serde_json::from_str(&result.result_json)?;
-    write_json(&value, json)
+    write_json(&value, output.json.as_deref())
 }
 
 fn write_json(value: &serde_json::Value, json: Option<&Path>) -> anyhow::Result<()> {
@@ -129,9 +129,9 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 }
 
 /// Runs `request` on `--server`, or on a loopback evaluator; writes the results folder.
-fn evaluate(server: &ServerArgs, request: EvaluateRequest, out: Option<&Path>) -> anyhow::Result<EvaluationResult> {
+fn evaluate(output: &OutputArgs, request: EvaluateRequest) -> anyhow::Result<EvaluationResult> {
     let result = runtime()?.block_on(async {
-        let (mut connected, loopback) = connect(server, &request.policies).await?;
+        let (mut connected, loopback) = connect(&output.server, &request.policies).await?;
         let bar = crate::progress::Bar::new(&request.scenario);
         let result = client::evaluate(&mut connected, request, |progress| bar.update(progress)).await;
         bar.finish();
@@ -140,7 +140,9 @@ fn evaluate(server: &ServerArgs, request: EvaluateRequest, out: Option<&Path>) -
         }
         anyhow::Ok(result?)
     })?;
-    let folder = out
+    let folder = output
+        .out
+        .as_deref()
         .map_or_else(|| PathBuf::from(format!("eval-results/{:06}-{}", result.id, result.scenario)), Path::to_path_buf);
     write_result_folder(&folder, &result).with_context(|| format!("cannot write {}", folder.display()))?;
     eprintln!("results in {}", folder.display());

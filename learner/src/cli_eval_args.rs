@@ -26,6 +26,19 @@ pub(crate) struct ServerArgs {
     pub tls_domain: Option<String>,
 }
 
+/// Where an evaluation runs and where its results go (every scenario command).
+#[derive(clap::Args, Debug)]
+pub(crate) struct OutputArgs {
+    #[command(flatten)]
+    pub server: ServerArgs,
+    /// Results folder (default eval-results/<id>-<scenario>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Where to write the JSON report too (walk, long-horizon: the policy's report; others: result.json).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
 /// The walking check's robots, command and seed (`eval walk` and `eval sweep`).
 #[derive(clap::Args, Debug)]
 pub(crate) struct CheckArgs {
@@ -59,13 +72,7 @@ pub(crate) struct WalkArgs {
     #[arg(long, default_value_t = 30.0)]
     motor_c: f32,
     #[command(flatten)]
-    pub server: ServerArgs,
-    /// Results folder (default eval-results/<id>-walk).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Where to write the JSON report.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    pub output: OutputArgs,
 }
 
 impl WalkArgs {
@@ -118,13 +125,7 @@ pub(crate) struct LongHorizonArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     #[command(flatten)]
-    pub server: ServerArgs,
-    /// Results folder (default eval-results/<id>-long_horizon).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Where to write the JSON report (every robot's walk).
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    pub output: OutputArgs,
 }
 
 impl LongHorizonArgs {
@@ -167,13 +168,7 @@ pub(crate) struct StepArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     #[command(flatten)]
-    pub server: ServerArgs,
-    /// Results folder (default eval-results/<id>-step_commands).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Where to write result.json too.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    pub output: OutputArgs,
 }
 
 impl StepArgs {
@@ -218,13 +213,7 @@ pub(crate) struct TrialsArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     #[command(flatten)]
-    pub server: ServerArgs,
-    /// Results folder (default eval-results/<id>-terrain_trials).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Where to write result.json too.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    pub output: OutputArgs,
 }
 
 impl TrialsArgs {
@@ -243,6 +232,57 @@ impl TrialsArgs {
                 ..Default::default()
             }),
         })
+    }
+}
+
+/// Options of `eval long-course`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct CourseArgs {
+    /// Policies to compare (repeat the flag): shipped names, checkpoint folders, or with --server names it lists.
+    #[arg(long = "policy", required = true)]
+    policies: Vec<String>,
+    /// Robots per policy.
+    #[arg(long, default_value_t = 8)]
+    robots: u32,
+    /// Course length, m (the paper's 650).
+    #[arg(long, default_value_t = 650.0)]
+    length_m: f32,
+    /// Forward command, m/s.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f32,
+    /// Payload, kg.
+    #[arg(long, default_value_t = 3.0)]
+    payload_kg: f32,
+    /// Every motor's temperature at the start, C.
+    #[arg(long, default_value_t = 30.0)]
+    motor_c: f32,
+    /// Longest walk, s (default: twice the course at the commanded speed).
+    #[arg(long)]
+    time_limit_s: Option<f32>,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[command(flatten)]
+    pub output: OutputArgs,
+}
+
+impl CourseArgs {
+    /// The request.
+    pub fn request(&self) -> EvaluateRequest {
+        EvaluateRequest {
+            scenario: "long_course".to_string(),
+            policies: self.policies.clone(),
+            seed: self.seed,
+            parameters: Some(EvaluationParameters {
+                robots: Some(self.robots),
+                course_length_m: Some(self.length_m),
+                speed: Some(self.speed),
+                payload_kg: Some(self.payload_kg),
+                motor_c: Some(self.motor_c),
+                duration_s: self.time_limit_s,
+                ..Default::default()
+            }),
+        }
     }
 }
 

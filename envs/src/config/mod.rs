@@ -125,6 +125,10 @@ impl EnvConfig {
         }
         positive("randomization.push_interval_s", randomization.push_interval_s)?;
         range("randomization.joint_position_scale", randomization.joint_position_scale)?;
+        range("randomization.joint_loss_scale", randomization.joint_loss_scale)?;
+        if randomization.joint_loss_scale[0] < 0.0 {
+            return Err(invalid("randomization.joint_loss_scale", "must be non-negative"));
+        }
         positive("rewards.tracking_sigma", self.rewards.tracking_sigma)?;
         positive("termination.max_tilt_rad", self.termination.max_tilt_rad)?;
         positive("observations.temperature_scale", self.observations.temperature_scale)?;
@@ -176,6 +180,9 @@ pub struct SimConfig {
     /// rapier's continuous collision detection (off: measured 20 % of a flat step with no effect on
     /// the fidelity suite; a foot moves under 2 cm per 5 ms step, less than its radius).
     pub continuous_collision: bool,
+    /// The robot file's joint losses: damping, rotor inertia (armature) and Coulomb friction (on;
+    /// off gives the frictionless joints every policy before them was trained on).
+    pub joint_losses: bool,
 }
 
 impl Default for SimConfig {
@@ -187,6 +194,7 @@ impl Default for SimConfig {
             episode_length_s: 20.0,
             robots_per_world: 16,
             continuous_collision: false,
+            joint_losses: true,
         }
     }
 }
@@ -263,6 +271,9 @@ pub struct RandomizationConfig {
     pub base_velocity: f32,
     /// Reset: base xy offset from the tile origin U(+-this), m (legged_gym 1.0).
     pub xy_offset_m: f32,
+    /// Reset: the robot file's joint damping and joint friction each scaled by U(low, high) (ours:
+    /// [0.5, 1.5]; the armature is not randomised).
+    pub joint_loss_scale: [f32; 2],
     /// At creation, start each env's episode clock at a random step in [0, episode length), as
     /// rsl_rl's `init_at_random_ep_len` (legged_gym, HIMLoco), so that time-outs do not come in waves
     /// (false here; the learner's presets turn it on for training).
@@ -282,6 +293,7 @@ impl Default for RandomizationConfig {
             joint_position_scale: [0.5, 1.5],
             base_velocity: 0.5,
             xy_offset_m: 1.0,
+            joint_loss_scale: [0.5, 1.5],
             random_initial_episode_step: false,
         }
     }
@@ -301,6 +313,7 @@ impl RandomizationConfig {
             joint_position_scale: [1.0, 1.0],
             base_velocity: 0.0,
             xy_offset_m: 0.0,
+            joint_loss_scale: [1.0, 1.0],
             random_initial_episode_step: false,
         }
     }

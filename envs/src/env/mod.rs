@@ -49,6 +49,7 @@ pub struct EnvShared {
 impl EnvShared {
     /// Derives everything the envs share from the config, the robot and the terrain (computed once).
     pub fn new(config: EnvConfig, robot: RobotDescription, terrain: Terrain) -> Self {
+        let robot = if config.sim.joint_losses { robot } else { robot.without_joint_losses() };
         let ground_shape = terrain.collider_shape();
         let thermal_params = config.thermal.params.clone().unwrap_or_else(ThermalParams::a1);
         let links_named = |suffixes: &[String]| -> Vec<usize> {
@@ -177,6 +178,10 @@ pub struct Env {
     steps_since_push: u32,
     external_force: Vector,
     payload_kg: f32,
+    /// This episode's joint damping, N m s/rad, shape [12].
+    joint_damping: [f32; NUM_JOINTS],
+    /// This episode's Coulomb joint friction, N m, shape [12].
+    joint_friction: [f32; NUM_JOINTS],
     q: [f32; NUM_JOINTS],
     dq: [f32; NUM_JOINTS],
     dq_last: [f32; NUM_JOINTS],
@@ -245,6 +250,8 @@ impl Env {
             steps_since_push: 0,
             external_force: Vector::ZERO,
             payload_kg: 0.0,
+            joint_damping: [0.0; NUM_JOINTS],
+            joint_friction: [0.0; NUM_JOINTS],
             q: [0.0; NUM_JOINTS],
             dq: [0.0; NUM_JOINTS],
             dq_last: [0.0; NUM_JOINTS],
@@ -395,6 +402,13 @@ impl Env {
         );
         let friction = sample(&mut self.rng, randomization.friction);
         self.robot.set_friction(world, friction);
+        let damping_scale = sample(&mut self.rng, randomization.joint_loss_scale);
+        let friction_scale = sample(&mut self.rng, randomization.joint_loss_scale);
+        for (joint, link) in shared.robot.links.iter().enumerate() {
+            self.joint_damping[joint] = link.joint.damping * damping_scale;
+            self.joint_friction[joint] = link.joint.friction * friction_scale;
+        }
+        self.robot.set_joint_damping(world, &self.joint_damping);
 
         self.sample_commands(shared);
         self.spawn_xy = [position.x, position.y];
@@ -456,7 +470,11 @@ impl Env {
             self.torques[joint] = config.control.kp * error - config.control.kd * self.dq[joint];
         }
         self.thermal.protect(config.thermal.protection, max_temperature, &mut self.torques);
-        self.robot.apply_torques(world, &mut self.torques, self.external_force);
+        let mut losses = [0.0; NUM_JOINTS];
+        for (joint, loss) in losses.iter_mut().enumerate() {
+            *loss = joint_friction_torque(self.dq[joint], self.joint_friction[joint]);
+        }
+        self.robot.apply_torques(world, &mut self.torques, &losses, self.external_force);
         self.thermal.accumulate(&self.torques, &self.dq);
     }
 
@@ -470,10 +488,38 @@ impl Env {
     }
 }
 
+/// Joint speed below which Coulomb friction is smoothed, rad/s: friction torque f tanh(dq / this).
+/// MuJoCo solves `frictionloss` as a constraint; an explicit torque needs a smooth law, and this
+/// width keeps its slope near rest (f / 0.2 = 1 N m s/rad at the A1's 0.2 N m) at the PD's kd,
+/// which the explicit 5 ms step integrates stably.
+pub const FRICTION_SMOOTHING_RAD_S: f32 = 0.2;
+
+/// The smoothed Coulomb friction torque of a joint at joint speed `dq` (rad/s) with `friction`
+/// (N m), opposing the motion, N m (the viscous damping is a joint motor, `Robot::set_joint_damping`).
+pub fn joint_friction_torque(dq: f32, friction: f32) -> f32 {
+    -friction * (dq / FRICTION_SMOOTHING_RAD_S).tanh()
+}
+
 /// Uniform sample in [low, high] (returns low when the range is empty).
 pub(crate) fn sample(rng: &mut ChaCha8Rng, range: [f32; 2]) -> f32 {
     if range[1] <= range[0] {
         return range[0];
     }
     rng.random_range(range[0]..=range[1])
+}
+
+#[cfg(test)]
+mod joint_loss_tests {
+    use super::*;
+
+    #[test]
+    fn joint_friction_opposes_the_motion_and_is_smoothed_near_rest() {
+        assert_eq!(joint_friction_torque(0.0, 0.2), 0.0);
+        // Fast: nearly the whole 0.2 N m (tanh(15)), against the motion.
+        assert!((joint_friction_torque(3.0, 0.2) + 0.2).abs() < 1e-6);
+        assert!((joint_friction_torque(-3.0, 0.2) - 0.2).abs() < 1e-6);
+        // At the smoothing speed, tanh(1) of it.
+        let at_width = joint_friction_torque(FRICTION_SMOOTHING_RAD_S, 0.2);
+        assert!((at_width + 0.2 * 1f32.tanh()).abs() < 1e-6);
+    }
 }

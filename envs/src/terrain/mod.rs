@@ -5,6 +5,7 @@
 //! triangles, so the height scan needs no ray casts.
 
 mod generate;
+pub mod long_course;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -29,16 +30,20 @@ pub enum TerrainKind {
     StairsCourse,
     /// Evaluation course: a 20 degree slope up, 6 m long.
     SlopeCourse,
+    /// Evaluation course: `long_course_length_m` of laps of flat, rough, slope and stairs ground
+    /// (up and down), one straight 6 m lane (`long_course`).
+    LongCourse,
 }
 
 impl TerrainKind {
     /// Every kind, in declaration order.
-    pub const ALL: [TerrainKind; 5] = [
+    pub const ALL: [TerrainKind; 6] = [
         TerrainKind::Flat,
         TerrainKind::NearlyFlat,
         TerrainKind::Grid,
         TerrainKind::StairsCourse,
         TerrainKind::SlopeCourse,
+        TerrainKind::LongCourse,
     ];
 
     /// The kind's name in configs and reports (`flat`, `nearly_flat`, `grid`, `stairs_course`, `slope_course`).
@@ -49,6 +54,7 @@ impl TerrainKind {
             TerrainKind::Grid => "grid",
             TerrainKind::StairsCourse => "stairs_course",
             TerrainKind::SlopeCourse => "slope_course",
+            TerrainKind::LongCourse => "long_course",
         }
     }
 
@@ -93,8 +99,10 @@ pub struct TerrainConfig {
     pub stairs_rise_m: f32,
     /// Stairs course tread, m (0.3, paper).
     pub stairs_tread_m: f32,
-    /// Slope course angle, degrees (20, paper).
+    /// Slope course angle, degrees (20, paper); the long course's slopes too.
     pub slope_deg: f32,
+    /// Long course length, m (650, the paper's hardware walk).
+    pub long_course_length_m: f32,
     /// Ground friction coefficient (1.0); the robot's is randomised.
     pub friction: f32,
 }
@@ -118,6 +126,7 @@ impl Default for TerrainConfig {
             stairs_rise_m: 0.1,
             stairs_tread_m: 0.3,
             slope_deg: 20.0,
+            long_course_length_m: 650.0,
             friction: 1.0,
         }
     }
@@ -154,6 +163,9 @@ impl TerrainConfig {
         }
         if !(self.stairs_tread_m > 0.0) || !(self.course_length_m > 0.0) {
             return Err(invalid("terrain.stairs_tread_m", "course sizes must be positive"));
+        }
+        if !(self.long_course_length_m > 0.0 && self.long_course_length_m <= 5000.0) {
+            return Err(invalid("terrain.long_course_length_m", "must be in (0, 5000] m"));
         }
         Ok(())
     }
@@ -250,6 +262,17 @@ impl Terrain {
             }
             TerrainKind::StairsCourse | TerrainKind::SlopeCourse => {
                 let (grid, origin) = generate::build_course(config);
+                Ok(Self {
+                    config: config.clone(),
+                    grid: Some(grid),
+                    origins: vec![origin],
+                    column_kinds: vec![TileKind::Course],
+                    levels: 1,
+                    columns: 1,
+                })
+            }
+            TerrainKind::LongCourse => {
+                let (grid, origin) = long_course::build(config, config.long_course_length_m, &mut rng);
                 Ok(Self {
                     config: config.clone(),
                     grid: Some(grid),

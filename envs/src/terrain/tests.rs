@@ -125,3 +125,41 @@ fn bad_config_names_the_field() {
     let error = Terrain::build(&TerrainConfig { max_initial_level: 10, ..TerrainConfig::default() }).unwrap_err();
     assert!(error.to_string().contains("terrain.max_initial_level"), "{error}");
 }
+
+#[test]
+fn the_long_course_climbs_and_descends_the_table_two_obstacles_in_every_lap() {
+    use super::long_course::{lap_height, LAP_M, RUN_UP_M, WIDTH_M};
+    let config =
+        TerrainConfig { kind: TerrainKind::LongCourse, long_course_length_m: 130.0, ..TerrainConfig::default() };
+    let course = Terrain::build(&config).unwrap();
+    let (extent_x, extent_y) = course.grid.as_ref().unwrap().extent();
+    assert!((extent_x - (130.0 + 2.0 * RUN_UP_M)).abs() < 1e-3 && (extent_y - WIDTH_M).abs() < 1e-3);
+    let origin = course.origin(0, 0);
+    assert_eq!(course.height_at(origin[0], origin[1]), 0.0);
+    let middle = WIDTH_M / 2.0;
+    for lap in 0..2 {
+        let start = RUN_UP_M + lap as f32 * LAP_M;
+        // The slope: 6 m at 20 degrees up to a 3 m top (6 tan 20 = 2.18 m), then down again.
+        let up = course.height_at(start + 29.0, middle) - course.height_at(start + 26.0, middle);
+        assert!(((up / 3.0).atan().to_degrees() - 20.0).abs() < 0.3, "lap {lap}: rise {up}");
+        assert!((course.height_at(start + 32.5, middle) - 6.0 * 20f32.to_radians().tan()).abs() < 0.01);
+        let down = course.height_at(start + 36.0, middle) - course.height_at(start + 39.0, middle);
+        assert!((down - up).abs() < 0.02, "lap {lap}: down {down} up {up}");
+        // The stairs: 8 rises of 0.1 m on 0.3 m treads to a 0.8 m landing, then 8 drops.
+        assert!((course.height_at(start + 45.15, middle) - 0.1).abs() < 1e-4);
+        assert!((course.height_at(start + 45.0 + 0.3 * 7.0 + 0.15, middle) - 0.8).abs() < 1e-4);
+        assert!((course.height_at(start + 49.0, middle) - 0.8).abs() < 1e-4);
+        assert!((course.height_at(start + 50.4 + 0.15, middle) - 0.7).abs() < 1e-4);
+        assert!(course.height_at(start + 53.0, middle).abs() < 1e-4);
+        // Rough ground: within +-2 cm, and not flat.
+        let rough: Vec<f32> =
+            (0..100).map(|index| course.height_at(start + 12.0 + 0.1 * index as f32, middle)).collect();
+        assert!(rough.iter().all(|height| height.abs() <= 0.0201));
+        assert!(rough.iter().any(|height| height.abs() > 0.005));
+    }
+    // Every lap ends where it began.
+    assert_eq!(lap_height(0.0, &config), 0.0);
+    assert_eq!(lap_height(LAP_M - 0.01, &config), 0.0);
+    let error = Terrain::build(&TerrainConfig { long_course_length_m: -1.0, ..config }).unwrap_err();
+    assert!(error.to_string().contains("terrain.long_course_length_m"), "{error}");
+}

@@ -4,13 +4,16 @@
 //!
 //! The scenarios (`scenario`): the walking check (`walk`, with its sweep over a run's checkpoints
 //! and the policy-driven thermal calibration), the paper's long-horizon walk (`long_horizon`), step
-//! commands (`step_commands`) and terrain trials (`terrain_trials`, judged by `outcome`); their
-//! tables and CSVs (`tables`) and PNG plots (`plots`, with a bundled font). The Evaluator gRPC service over them (`service`, policies from
+//! commands (`step_commands`), terrain trials (`terrain_trials`, judged by `outcome`) and the long
+//! course (`long_course`); their tables and CSVs (`tables`, `course_output`) and PNG plots
+//! (`plots`, with a bundled font). The Evaluator gRPC service over them (`service`, policies from
 //! `catalog`) and its client (`client`); the binary `thermoloco-evaluator` serves it.
 
 pub mod catalog;
 pub mod client;
+pub mod course_output;
 pub mod error;
+pub mod long_course;
 pub mod long_horizon;
 pub mod outcome;
 pub mod plots;

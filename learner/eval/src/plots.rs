@@ -17,12 +17,16 @@ use crate::step_commands::AXES;
 const FONT: &[u8] = include_bytes!("../fonts/DejaVuSans.ttf");
 
 /// The font family every plot's text uses.
-const FAMILY: &str = "sans-serif";
+pub(crate) const FAMILY: &str = "sans-serif";
 
-type Drawn = Result<(), Box<dyn Error>>;
+/// What drawing a plot returns.
+pub(crate) type Drawn = Result<(), Box<dyn Error>>;
+
+/// The drawing area a plot draws on.
+pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
 /// One colour per policy, in request order (then repeated).
-const POLICY_COLOURS: [RGBColor; 6] = [
+pub(crate) const POLICY_COLOURS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -50,11 +54,7 @@ fn register_font() {
 }
 
 /// Draws a `width` x `height` RGB picture with `draw` and encodes it as PNG.
-fn render(
-    width: u32,
-    height: u32,
-    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Drawn,
-) -> Result<Vec<u8>, Box<dyn Error>> {
+fn render(width: u32, height: u32, draw: impl FnOnce(&Area<'_>) -> Drawn) -> Result<Vec<u8>, Box<dyn Error>> {
     register_font();
     let mut pixels = vec![255u8; (width * height * 3) as usize];
     {
@@ -75,25 +75,46 @@ fn render(
 /// logged and left out.
 pub fn png_files(scenario: &Scenario, reports: &Reports) -> BTreeMap<String, Vec<u8>> {
     let drawn = match scenario {
-        Scenario::Walk(_) => return BTreeMap::new(),
-        Scenario::TerrainTrials(_) => ("outcomes.png", render(1400, 600, |root| outcome_bars(root, reports))),
-        Scenario::LongHorizon(_) => ("long_horizon.png", render(900, 650, |root| error_against_peak(root, reports))),
+        Scenario::Walk(_) => vec![],
+        Scenario::TerrainTrials(_) => vec![("outcomes.png", render(1400, 600, |root| outcome_bars(root, reports)))],
+        Scenario::LongHorizon(_) => {
+            vec![("long_horizon.png", render(900, 650, |root| error_against_peak(root, reports)))]
+        }
         Scenario::StepCommands(settings) => {
             let rows = settings.start_temperatures_c.len().max(1) as u32;
-            ("step_commands.png", render(1500, 380 * rows, |root| step_responses(root, reports)))
+            vec![("step_commands.png", render(1500, 380 * rows, |root| step_responses(root, reports)))]
+        }
+        Scenario::LongCourse(_) => {
+            let mut plots = vec![(
+                "course_hottest.png",
+                render(1100, 600, |root| crate::course_output::hottest_over_time(root, reports)),
+            )];
+            let residual = reports
+                .iter()
+                .any(|(_, report)| matches!(report, PolicyReport::LongCourse(course) if course.residual_rms.is_some()));
+            if residual {
+                plots.push((
+                    "course_residual_rms.png",
+                    render(1100, 500, |root| crate::course_output::residual_heat_map(root, reports)),
+                ));
+            }
+            plots
         }
     };
-    match drawn {
-        (name, Ok(bytes)) => BTreeMap::from([(name.to_string(), bytes)]),
-        (name, Err(error)) => {
-            tracing::warn!(plot = name, %error, "cannot draw a plot");
-            BTreeMap::new()
+    let mut files = BTreeMap::new();
+    for (name, bytes) in drawn {
+        match bytes {
+            Ok(bytes) => {
+                files.insert(name.to_string(), bytes);
+            }
+            Err(error) => tracing::warn!(plot = name, %error, "cannot draw a plot"),
         }
     }
+    files
 }
 
 /// Fig. 7: per policy, course and start temperature, the outcome shares stacked to 100 %.
-fn outcome_bars(root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>, reports: &Reports) -> Drawn {
+fn outcome_bars(root: &Area<'_>, reports: &Reports) -> Drawn {
     let mut groups = Vec::new();
     for (name, report) in reports {
         let PolicyReport::TerrainTrials(report) = report else { continue };
@@ -149,7 +170,7 @@ fn outcome_bars(root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>, r
 }
 
 /// Fig. 5: each robot's mean tracking error against its peak motor temperature, one colour per policy.
-fn error_against_peak(root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>, reports: &Reports) -> Drawn {
+fn error_against_peak(root: &Area<'_>, reports: &Reports) -> Drawn {
     let walks: Vec<_> = reports
         .iter()
         .filter_map(|(name, report)| match report {
@@ -203,7 +224,7 @@ fn error_against_peak(root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shi
 
 /// Fig. 6: per start temperature (rows) and axis (columns), the mean response of each policy
 /// against the command.
-fn step_responses(root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>, reports: &Reports) -> Drawn {
+fn step_responses(root: &Area<'_>, reports: &Reports) -> Drawn {
     let steps: Vec<_> = reports
         .iter()
         .filter_map(|(name, report)| match report {

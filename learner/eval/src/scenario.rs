@@ -13,13 +13,14 @@ use thermoloco_envs::thermal::Protection;
 use thermoloco_envs::{EnvConfig, VecEnv};
 
 use crate::error::{invalid, EvalError, Result};
+use crate::long_course::LongCourse;
 use crate::long_horizon::LongHorizon;
 use crate::step_commands::StepCommands;
 use crate::terrain_trials::TerrainTrials;
 use crate::walk::WalkCheck;
 
 /// The scenario names a request can give.
-pub const SCENARIOS: [&str; 4] = ["walk", "long_horizon", "step_commands", "terrain_trials"];
+pub const SCENARIOS: [&str; 5] = ["walk", "long_horizon", "step_commands", "terrain_trials", "long_course"];
 
 /// Limits on what a request may ask (the evaluator's config).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -65,6 +66,8 @@ pub struct Parameters {
     pub max_lin_vel_y: Option<f32>,
     /// Largest |yaw-rate command| drawn, rad/s.
     pub max_ang_vel_yaw: Option<f32>,
+    /// Course length, m (long course).
+    pub course_length_m: Option<f32>,
 }
 
 /// A checked scenario with all its settings.
@@ -79,6 +82,8 @@ pub enum Scenario {
     StepCommands(StepCommands),
     /// Terrain traversal trials (Fig. 7, Table II).
     TerrainTrials(TerrainTrials),
+    /// The long course (Fig. 8).
+    LongCourse(LongCourse),
 }
 
 /// Start temperatures accepted, C.
@@ -231,6 +236,7 @@ impl Scenario {
                     ..default
                 }))
             }
+            "long_course" => long_course_from(parameters, seed, limits),
             other => Err(EvalError::NotFound {
                 what: "scenario".to_string(),
                 name: format!("{other} (one of {})", SCENARIOS.join(", ")),
@@ -245,6 +251,7 @@ impl Scenario {
             Scenario::LongHorizon(_) => "long_horizon",
             Scenario::StepCommands(_) => "step_commands",
             Scenario::TerrainTrials(_) => "terrain_trials",
+            Scenario::LongCourse(_) => "long_course",
         }
     }
 
@@ -257,8 +264,28 @@ impl Scenario {
             Scenario::TerrainTrials(trials) => {
                 (trials.trials * trials.terrains.len() * trials.start_temperatures_c.len()) as u64
             }
+            Scenario::LongCourse(course) => course.robots as u64 * course.length_m.floor() as u64,
         }
     }
+}
+
+/// The long course's settings from a request: `duration_s` is its time limit (default: twice the
+/// course at the commanded speed), `motor_c` every motor's start temperature.
+fn long_course_from(parameters: &Parameters, seed: u64, limits: &Limits) -> Result<Scenario> {
+    let default = LongCourse::default();
+    let length_m = check_within("course_length_m", parameters.course_length_m, default.length_m, (1.0, 5000.0))?;
+    let speed = check_within("speed", parameters.speed, default.speed, (0.2, 3.0))?;
+    let walk_s = (2.0 * length_m / speed).min(limits.max_duration_s);
+    Ok(Scenario::LongCourse(LongCourse {
+        robots: check_count("robots", parameters.robots, default.robots, limits)?,
+        length_m,
+        speed,
+        payload_kg: check_within("payload_kg", parameters.payload_kg, default.payload_kg, (0.0, 10.0))?,
+        motor_c: check_temperature("motor_c", parameters.motor_c.unwrap_or(default.motor_c))?,
+        time_limit_s: check_seconds("duration_s", parameters.duration_s, walk_s, limits)?,
+        seed,
+        ..default
+    }))
 }
 
 /// Progress and cancellation of a running evaluation.
@@ -305,8 +332,20 @@ pub fn hold_commands(env: &mut EnvConfig, [forward, lateral, yaw]: [f32; 3]) {
 
 /// The envs of `env` with every motor at `start_c` in `ambient_c` ambient and thermal protection
 /// off, on `threads` threads.
-pub fn envs_from(mut env: EnvConfig, start_c: f32, ambient_c: f32, threads: usize) -> Result<VecEnv> {
-    env.thermal.protection = Protection::Off;
+pub fn envs_from(env: EnvConfig, start_c: f32, ambient_c: f32, threads: usize) -> Result<VecEnv> {
+    envs_with(env, start_c, ambient_c, Protection::Off, threads)
+}
+
+/// The envs of `env` with every motor at `start_c` in `ambient_c` ambient and `protection` above
+/// T_max, on `threads` threads.
+pub fn envs_with(
+    mut env: EnvConfig,
+    start_c: f32,
+    ambient_c: f32,
+    protection: Protection,
+    threads: usize,
+) -> Result<VecEnv> {
+    env.thermal.protection = protection;
     env.thermal.initial_motor_c = [start_c, start_c];
     env.thermal.ambient_c = [ambient_c, ambient_c];
     env.validate()?;
@@ -341,6 +380,8 @@ pub enum PolicyReport {
     StepCommands(crate::step_commands::StepCommandsReport),
     /// The terrain trials'.
     TerrainTrials(crate::terrain_trials::TerrainTrialsReport),
+    /// The long course's.
+    LongCourse(crate::long_course::LongCourseReport),
 }
 
 /// Runs `scenario` with one policy.
@@ -365,6 +406,9 @@ pub fn run_policy(
         }
         Scenario::TerrainTrials(trials) => {
             PolicyReport::TerrainTrials(crate::terrain_trials::run(policy, trained, trials, control)?)
+        }
+        Scenario::LongCourse(course) => {
+            PolicyReport::LongCourse(crate::long_course::run(policy, trained, course, control)?)
         }
     })
 }

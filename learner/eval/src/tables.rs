@@ -30,19 +30,23 @@ pub fn markdown(scenario: &Scenario, reports: &Reports) -> String {
             outcome_table(&mut text, &trials);
             table_two(&mut text, &trials, &settings.start_temperatures_c);
         }
+        Scenario::LongCourse(_) => crate::course_output::markdown(&mut text, reports),
     }
     text
 }
 
 fn walk_table(text: &mut String, reports: &Reports) {
-    text.push_str("## Walking check\n\n| policy | mean speed (m/s) | speed error (m/s) | terminations | upright | passed |\n|---|---|---|---|---|---|\n");
+    text.push_str("## Walking check\n\n| policy | mean speed (m/s) | speed error (m/s) | lateral speed (m/s) | yaw rate (rad/s) | heading drift (deg) | terminations | upright | passed |\n|---|---|---|---|---|---|---|---|---|\n");
     for (name, report) in reports {
         if let PolicyReport::Walk(report) = report {
             let _ = writeln!(
                 text,
-                "| {name} | {:.3} | {:.3} | {} | {:.3} | {} |",
+                "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1} | {} | {:.3} | {} |",
                 report.mean_speed,
                 report.mean_speed_error,
+                report.mean_abs_lateral_speed,
+                report.mean_abs_yaw_rate,
+                report.mean_heading_drift_deg,
                 report.terminations,
                 report.upright_fraction,
                 if report.passed { "yes" } else { "no" }
@@ -184,14 +188,17 @@ pub fn csv_files(scenario: &Scenario, reports: &Reports) -> BTreeMap<String, Vec
     let mut text = String::new();
     match scenario {
         Scenario::Walk(_) => {
-            text.push_str("policy,mean_speed,mean_speed_error,terminations,upright_fraction,passed\n");
+            text.push_str("policy,mean_speed,mean_speed_error,mean_abs_lateral_speed,mean_abs_yaw_rate,mean_heading_drift_deg,terminations,upright_fraction,passed\n");
             for (name, report) in reports {
                 if let PolicyReport::Walk(report) = report {
                     let _ = writeln!(
                         text,
-                        "{name},{},{},{},{},{}",
+                        "{name},{},{},{},{},{},{},{},{}",
                         report.mean_speed,
                         report.mean_speed_error,
+                        report.mean_abs_lateral_speed,
+                        report.mean_abs_yaw_rate,
+                        report.mean_heading_drift_deg,
                         report.terminations,
                         report.upright_fraction,
                         report.passed
@@ -273,6 +280,7 @@ pub fn csv_files(scenario: &Scenario, reports: &Reports) -> BTreeMap<String, Vec
             }
             files.insert("trials.csv".to_string(), text.into_bytes());
         }
+        Scenario::LongCourse(_) => files.extend(crate::course_output::csv_files(reports)),
     }
     files
 }

@@ -1,9 +1,11 @@
 //! Evaluations against a trained policy: the walking check (issue 5's definition).
 //!
 //! Robots start standing in the default pose on flat ground (spawned at standing height), with no
-//! payload, force, push or other randomisation, commanded `speed` m/s forward for 20 s; the check
-//! passes when the mean forward-speed error after the first 2 s is below 0.1 m/s, the base stays
-//! upright (tilt below 25 degrees) and no robot terminates. The thermal calibration with a trained
+//! payload, force, push or other randomisation, commanded `speed` m/s forward (no lateral or yaw
+//! command) for 20 s; the check passes when the mean forward-speed error after the first 2 s is
+//! below 0.1 m/s, the robots' mean yaw rate after 2 s stays below 0.05 rad/s in magnitude (a
+//! policy walking a slow circle fails), the base stays upright (tilt below 25 degrees) and no
+//! robot terminates. The thermal calibration with a trained
 //! policy (`thermoloco calibrate --policy`). Both drive any stage's checkpoint: a nominal or MTP
 //! policy, or a residual policy on its frozen nominal (acting with their means).
 
@@ -68,10 +70,36 @@ pub struct WalkReport {
     pub first_termination_s: Option<f32>,
     /// Fraction of robot-steps with the base tilted less than 25 degrees.
     pub upright_fraction: f32,
+    /// Mean over robots of |the robot's mean lateral speed after the first 2 s|, m/s.
+    pub mean_abs_lateral_speed: f32,
+    /// Mean over robots of |the robot's mean yaw rate after the first 2 s|, rad/s (pass: below
+    /// [`MAX_MEAN_YAW_RATE`]).
+    pub mean_abs_yaw_rate: f32,
+    /// Mean over the robots that never terminated of |heading change over the walk|, degrees.
+    pub mean_heading_drift_deg: f32,
     /// Whether the walking check passes.
     pub passed: bool,
     /// The settings.
     pub check: WalkCheck,
+}
+
+/// Largest mean |yaw rate| of a robot commanded straight ahead that passes the check, rad/s.
+pub const MAX_MEAN_YAW_RATE: f32 = 0.05;
+
+/// Per-robot sums of the lateral speed and yaw rate after the settling time.
+struct Drift {
+    lateral: Vec<f64>,
+    yaw_rate: Vec<f64>,
+}
+
+impl Drift {
+    /// Mean over robots of |mean of each robot's sums over `steps`|: lateral m/s, yaw rate rad/s.
+    fn means(&self, steps: usize) -> (f32, f32) {
+        let mean_abs = |sums: &[f64]| {
+            (sums.iter().map(|sum| (sum / steps.max(1) as f64).abs()).sum::<f64>() / sums.len().max(1) as f64) as f32
+        };
+        (mean_abs(&self.lateral), mean_abs(&self.yaw_rate))
+    }
 }
 
 /// Standing on the ground in the default pose, no drop: the A1's feet 5 mm above flat ground.
@@ -104,13 +132,23 @@ pub fn walk(policy: &ActingPolicy, trained: &TrainConfig, check: &WalkCheck) -> 
     let layout = envs.layout().clone();
     let (velocity_offset, _) = layout.critic_block("base_lin_vel").expect("critic carries the base velocity");
     let (gravity_offset, _) = layout.critic_block("projected_gravity").expect("critic carries gravity");
+    let (ang_vel_offset, _) = layout.critic_block("ang_vel").expect("critic carries the angular velocity");
     let velocity_scale = trained.env.observations.lin_vel_scale;
+    let ang_vel_scale = trained.env.observations.ang_vel_scale;
     let steps = (check.duration_s / trained.env.policy_dt()).round() as usize;
     let settle = (2.0 / trained.env.policy_dt()).round() as usize;
     let mut worker = RolloutWorker::new(envs, check.seed);
+    let headings = |worker: &RolloutWorker| -> Vec<f32> {
+        let yaw =
+            |env: &thermoloco_envs::env::Env| thermoloco_envs::calibration::yaw_of(env.world().base_state().rotation);
+        worker.envs.envs().iter().map(yaw).collect()
+    };
+    let start_headings = headings(&worker);
     let rollout = act(policy, &mut worker, steps)?;
+    let end_headings = headings(&worker);
     let critic = layout.critic_size;
     let (mut error_sum, mut speed_sum, mut counted, mut upright) = (0.0f64, 0.0f64, 0usize, 0usize);
+    let mut drift = Drift { lateral: vec![0.0; check.robots], yaw_rate: vec![0.0; check.robots] };
     let cos_limit = 25f32.to_radians().cos();
     for step in 0..steps {
         for robot in 0..check.robots {
@@ -123,6 +161,8 @@ pub fn walk(policy: &ActingPolicy, trained: &TrainConfig, check: &WalkCheck) -> 
                 error_sum += f64::from((forward - check.speed).abs());
                 speed_sum += f64::from(forward);
                 counted += 1;
+                drift.lateral[robot] += f64::from(row[velocity_offset + 1] / velocity_scale);
+                drift.yaw_rate[robot] += f64::from(row[ang_vel_offset + 2] / ang_vel_scale);
             }
         }
     }
@@ -139,6 +179,15 @@ pub fn walk(policy: &ActingPolicy, trained: &TrainConfig, check: &WalkCheck) -> 
         .min_by(|left, right| left.total_cmp(right));
     let mean_speed_error = (error_sum / counted.max(1) as f64) as f32;
     let upright_fraction = upright as f32 / (steps * check.robots).max(1) as f32;
+    let (mean_abs_lateral_speed, mean_abs_yaw_rate) = drift.means(steps.saturating_sub(settle));
+    let walked_through: Vec<usize> =
+        (0..check.robots).filter(|robot| failures.iter().all(|report| report.env_id != *robot)).collect();
+    let turns = walked_through.iter().map(|robot| {
+        let turn = end_headings[*robot] - start_headings[*robot];
+        (turn + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI
+    });
+    let mean_heading_drift_deg =
+        turns.map(|turn| turn.abs().to_degrees()).sum::<f32>() / walked_through.len().max(1) as f32;
     Ok(WalkReport {
         mean_speed_error,
         mean_speed: (speed_sum / counted.max(1) as f64) as f32,
@@ -146,7 +195,13 @@ pub fn walk(policy: &ActingPolicy, trained: &TrainConfig, check: &WalkCheck) -> 
         termination_reasons,
         first_termination_s,
         upright_fraction,
-        passed: mean_speed_error < 0.1 && terminations == 0 && upright_fraction >= 1.0,
+        mean_abs_lateral_speed,
+        mean_abs_yaw_rate,
+        mean_heading_drift_deg,
+        passed: mean_speed_error < 0.1
+            && mean_abs_yaw_rate < MAX_MEAN_YAW_RATE
+            && terminations == 0
+            && upright_fraction >= 1.0,
         check: check.clone(),
     })
 }
@@ -249,4 +304,20 @@ pub fn calibrate(
     use thermoloco_envs::calibration::{self, CalibrationScenario};
     let mut driver = PolicyDriver { policy, trained };
     Ok(calibration::run_with(&CalibrationScenario::default(), &mut driver)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drift_is_the_mean_of_each_robots_own_mean_so_opposite_circles_do_not_cancel() {
+        // Two robots over 4 steps: one turns left at 0.1 rad/s, one right at 0.3 rad/s; lateral
+        // speeds 0.02 and -0.04 m/s.
+        let drift = Drift { lateral: vec![0.08, -0.16], yaw_rate: vec![0.4, -1.2] };
+        let (lateral, yaw_rate) = drift.means(4);
+        assert!((lateral - 0.03).abs() < 1e-6, "{lateral}");
+        assert!((yaw_rate - 0.2).abs() < 1e-6, "{yaw_rate}");
+        assert!(yaw_rate > MAX_MEAN_YAW_RATE);
+    }
 }

@@ -117,8 +117,15 @@ async fn every_scenario_runs_at_a_tiny_size() {
         start_temperatures_c: vec![30.0],
         ..Default::default()
     };
+    let course = EvaluationParameters {
+        robots: Some(2),
+        course_length_m: Some(6.0),
+        duration_s: Some(4.0),
+        ..Default::default()
+    };
     for (scenario, parameters, file, plot) in [
         ("walk", walk, "walk.csv", None),
+        ("long_course", course, "course_robots.csv", Some(("course_hottest.png", (1100, 600)))),
         ("long_horizon", long, "robots.csv", Some(("long_horizon.png", (900, 650)))),
         ("step_commands", steps, "step_responses.csv", Some(("step_commands.png", (1500, 380)))),
     ] {
@@ -170,6 +177,11 @@ async fn bad_requests_get_their_status_naming_the_field_and_the_server_keeps_ser
             request("long_horizon", EvaluationParameters { duration_s: Some(-1.0), ..Default::default() }),
             Code::InvalidArgument,
             "duration_s",
+        ),
+        (
+            request("long_course", EvaluationParameters { course_length_m: Some(-5.0), ..Default::default() }),
+            Code::InvalidArgument,
+            "course_length_m",
         ),
         (
             request("terrain_trials", EvaluationParameters { start_temperatures_c: vec![95.0], ..tiny_trials() }),

@@ -15,6 +15,7 @@ TINY = {
     "long_horizon": {"robots": 2, "duration_s": 3.0},
     "step_commands": {"robots": 2, "duration_s": 1.0, "start_temperatures_c": [30.0]},
     "terrain_trials": {"trials": 2, "terrains": ["slope_course"], "start_temperatures_c": [58.0]},
+    "long_course": {"robots": 2, "course_length_m": 6.0, "duration_s": 4.0},
 }
 
 
