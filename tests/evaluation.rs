@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use thermoloco_tests::{binary, free_port, wait_for_port};
+use thermoloco_tests::{binary, free_port, python, wait_for_port, workspace};
 
 /// A scratch folder, removed at the end unless the test failed.
 struct Scratch(PathBuf);
@@ -47,17 +47,6 @@ fn eval(url: &str, token: &str, args: &[&str]) -> Output {
         .args(["--server", url, "--token", token])
         .output()
         .unwrap()
-}
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-/// The interpreter `make python-client` installs the Python client into.
-fn python() -> PathBuf {
-    let path = workspace().join("target/py-venv/bin/python");
-    assert!(path.exists(), "{} is missing: run `make python-client` (make test does)", path.display());
-    path
 }
 
 fn text(bytes: &[u8]) -> String {

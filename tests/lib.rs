@@ -1,7 +1,19 @@
 //! The slower suites of thermoloco live in this package's `[[test]]` targets (`make test-slow`);
 //! this library holds what the process suites share.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+/// The workspace root.
+pub fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ is inside the workspace").to_path_buf()
+}
+
+/// The interpreter `make python-client` installs the Python client (and `tensorboard`) into.
+pub fn python() -> PathBuf {
+    let path = workspace().join("target/py-venv/bin/python");
+    assert!(path.exists(), "{} is missing: run `make python-client` (make test does)", path.display());
+    path
+}
 
 /// A workspace binary, next to the running test's executable (`make test` builds them first).
 pub fn binary(name: &str) -> PathBuf {

@@ -271,9 +271,9 @@ fn the_pipeline_runs_every_stage_and_resumes_where_it_stopped() {
 
 #[test]
 fn both_shipped_policies_pass_the_walking_check_on_a_few_robots() {
-    // The flat default and the terrain NLP passed on 64 robots (PROVENANCE.md: errors 0.089 and
-    // 0.070 m/s); their speed error is mostly a steady bias, so two robots pass as well, and a
-    // regression in the envs, the observation layout or the actor's forward pass shows up here.
+    // The flat default and the terrain NLP pass on 64 robots (PROVENANCE.md); their speed error and
+    // yaw rate are mostly a steady bias, so two robots pass as well, and a regression in the envs,
+    // the observation layout or the actor's forward pass shows up here.
     for policy in ["default", "nlp"] {
         let dir = scratch(&format!("{policy}-walk"));
         std::fs::create_dir_all(&dir).unwrap();
@@ -291,7 +291,8 @@ fn both_shipped_policies_pass_the_walking_check_on_a_few_robots() {
         let upright = report["upright_fraction"].as_f64().unwrap();
         let terminations = report["terminations"].as_u64().unwrap();
         assert!(error.is_finite() && error >= 0.0 && (0.0..=1.0).contains(&upright), "{policy}: {report}");
-        let passes = error < 0.1 && terminations == 0 && upright >= 1.0;
+        let yaw_rate = report["mean_abs_yaw_rate"].as_f64().unwrap();
+        let passes = error < 0.1 && yaw_rate < 0.05 && terminations == 0 && upright >= 1.0;
         assert_eq!(report["passed"].as_bool().unwrap(), passes, "{policy}: {report}");
         assert!(passes, "{policy} no longer passes the walking check: {report}");
         assert_eq!(report["check"]["robots"].as_u64().unwrap(), 2);

@@ -140,7 +140,8 @@ pub fn run_stage_with(
     }
     std::fs::create_dir_all(&runner.config.run_dir).map_err(crate::error::io_error(&runner.config.run_dir))?;
     let log = MetricsLog::open(&runner.config.run_dir, runner.iteration)?;
-    runner.record_metrics_to(MetricsRecorder::new(log, hub));
+    let events = crate::metrics::tensorboard::EventWriter::create(&runner.config.run_dir)?;
+    runner.record_metrics_to(MetricsRecorder::new(log, events, hub));
     let remaining = total.saturating_sub(runner.iteration);
     for _ in 0..remaining {
         let log = runner.iterate()?;

@@ -39,6 +39,8 @@ pub struct Batch {
     pub returns: Tensor,
     /// Values at collection [B].
     pub values: Tensor,
+    /// Explained variance of the returns by the values at collection (1 - Var(R - V) / Var(R)).
+    pub explained_variance: f64,
 }
 
 /// Mean losses of an update.
@@ -58,6 +60,27 @@ pub struct UpdateStats {
     pub swap_loss: f64,
     /// Learning rate after the update.
     pub learning_rate: f64,
+    /// Fraction of samples whose probability ratio left [1 - clip, 1 + clip], mean over minibatches.
+    pub clip_fraction: f64,
+    /// Explained variance of the returns by the collection-time values (1: perfect, 0: a constant).
+    pub explained_variance: f64,
+}
+
+/// 1 - Var(returns - values) / Var(returns), as Stable-Baselines3 reports it (NaN when the
+/// returns do not vary).
+pub fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
+    debug_assert_eq!(values.len(), returns.len());
+    let variance = |data: &mut dyn Iterator<Item = f64>| {
+        let data: Vec<f64> = data.collect();
+        let mean = data.iter().sum::<f64>() / data.len().max(1) as f64;
+        data.iter().map(|value| (value - mean).powi(2)).sum::<f64>() / data.len().max(1) as f64
+    };
+    let of_returns = variance(&mut returns.iter().map(|value| f64::from(*value)));
+    if of_returns == 0.0 {
+        return f64::NAN;
+    }
+    let of_errors = variance(&mut returns.iter().zip(values).map(|(ret, value)| f64::from(ret - value)));
+    1.0 - of_errors / of_returns
 }
 
 /// Columns of the critic observation used by the estimator: next privileged frame and velocity target.
@@ -225,6 +248,7 @@ impl Ppo {
             advantages: Tensor::from_slice(&advantages).to_device(device),
             returns: Tensor::from_slice(&returns).to_device(device),
             values: Tensor::from_slice(&values).to_device(device),
+            explained_variance: explained_variance(&values, &returns),
         };
         debug_assert_eq!(batch.actions.size()[0], count);
         debug_assert_eq!(batch.histories.size()[0], count);
@@ -262,10 +286,12 @@ impl Ppo {
             &mut stats.kl,
             &mut stats.estimation_loss,
             &mut stats.swap_loss,
+            &mut stats.clip_fraction,
         ] {
             *value /= count;
         }
         stats.learning_rate = self.learning_rate;
+        stats.explained_variance = batch.explained_variance;
         stats
     }
 
@@ -304,6 +330,8 @@ impl Ppo {
         self.policy_optimiser.step_clipped(config.max_grad_norm, self.learning_rate);
         stats.surrogate_loss += surrogate_loss.double_value(&[]);
         stats.value_loss += value_loss.double_value(&[]);
+        let clipped = tch::no_grad(|| (&ratio - 1.0).abs().gt(config.clip).to_kind(Kind::Float).mean(Kind::Float));
+        stats.clip_fraction += clipped.double_value(&[]);
         stats.entropy += entropy_mean.double_value(&[]);
     }
 
@@ -360,6 +388,17 @@ mod tests {
         // sample 1: max(-1.5, -1.2) = -1.2; sample 2: max(0.5, 0.8) = 0.8; sample 3: max(-2.2, -2.2) = -2.2
         let loss = clipped_surrogate_loss(&tensor(&[1.0, -1.0, 2.0]), &tensor(&[1.5, 0.5, 1.1]), 0.2).double_value(&[]);
         assert!((loss - (-1.2 + 0.8 - 2.2) / 3.0).abs() < 1e-6, "{loss}");
+    }
+
+    #[test]
+    fn explained_variance_by_hand() {
+        // Returns 1, 2, 3 (variance 2/3); values 1, 2, 2 leave errors 0, 0, 1 (variance 2/9): 1 - 1/3.
+        let explained = explained_variance(&[1.0, 2.0, 2.0], &[1.0, 2.0, 3.0]);
+        assert!((explained - 2.0 / 3.0).abs() < 1e-12, "{explained}");
+        assert_eq!(explained_variance(&[1.0, 2.0, 3.0], &[1.0, 2.0, 3.0]), 1.0);
+        // A constant value explains nothing; constant returns have no variance to explain.
+        assert!(explained_variance(&[2.0; 3], &[1.0, 2.0, 3.0]).abs() < 1e-12);
+        assert!(explained_variance(&[0.0; 2], &[1.0, 1.0]).is_nan());
     }
 
     #[test]

@@ -52,6 +52,7 @@ fn synthetic_batch(size: i64, sizes: &NetworkSizes) -> Batch {
         advantages: Tensor::randn([size], options),
         returns: Tensor::randn([size], options),
         values: Tensor::randn([size], options),
+        explained_variance: 0.0,
     }
 }
 

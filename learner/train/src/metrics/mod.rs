@@ -1,6 +1,7 @@
 //! Everything an iteration reports, in one place, like rsl_rl's logger: the [`IterationLog`], its
-//! line in `RUN_DIR/metrics.jsonl` (`jsonl`), the Prometheus gauges (`prometheus`), the thermal
-//! figures (`thermal`) and the printed progress line (`print`).
+//! line in `RUN_DIR/metrics.jsonl` (`jsonl`), the Prometheus gauges (`prometheus`), the
+//! TensorBoard event file (`tensorboard`), the thermal figures (`thermal`) and the printed progress
+//! line (`print`).
 //!
 //! [`MetricsRecorder::record`] sets the Prometheus gauges before it appends the metrics line, so
 //! that whoever reads an iteration in the log finds the endpoint at that iteration or later.
@@ -8,6 +9,7 @@
 pub mod jsonl;
 pub mod print;
 pub mod prometheus;
+pub mod tensorboard;
 pub mod thermal;
 
 use std::sync::Arc;
@@ -19,6 +21,7 @@ use thermoloco_service::Hub;
 use crate::error::Result;
 use crate::ppo::UpdateStats;
 use jsonl::MetricsLog;
+use tensorboard::EventWriter;
 use thermal::ThermalStats;
 
 /// What one iteration reports.
@@ -61,23 +64,26 @@ pub struct IterationLog {
 }
 
 /// Where each iteration's figures go: the Prometheus gauges (a no-op without an installed
-/// recorder), then the run's `metrics.jsonl`.
+/// recorder), then the run's `metrics.jsonl`, then its TensorBoard event file.
 pub struct MetricsRecorder {
     /// The run's `metrics.jsonl`.
     log: MetricsLog,
+    /// This process's TensorBoard event file in the run folder.
+    events: EventWriter,
     /// The hub whose counters are exported with each iteration (remote rollouts).
     hub: Option<Arc<Hub>>,
 }
 
 impl MetricsRecorder {
-    /// Records into `log`, with `hub`'s counters when the rollouts come from remote actors.
-    pub fn new(log: MetricsLog, hub: Option<Arc<Hub>>) -> Self {
-        Self { log, hub }
+    /// Records into `log` and `events`, with `hub`'s counters when the rollouts come from remote actors.
+    pub fn new(log: MetricsLog, events: EventWriter, hub: Option<Arc<Hub>>) -> Self {
+        Self { log, events, hub }
     }
 
-    /// Records one iteration of `stage`: gauges first, then the metrics line.
+    /// Records one iteration of `stage`: gauges first, then the metrics line, then the events.
     pub fn record(&mut self, stage: &'static str, iteration: &IterationLog) -> Result<()> {
         prometheus::record_iteration(stage, iteration, self.hub.as_ref().map(|hub| &hub.metrics));
-        self.log.append(iteration)
+        self.log.append(iteration)?;
+        self.events.record(stage, iteration)
     }
 }

@@ -7,9 +7,10 @@ use super::IterationLog;
 pub fn print_progress(stage: &str, log: &IterationLog) {
     let frac = log.track_lin_frac.map_or("-".to_string(), |value| format!("{value:.3}"));
     println!(
-        "{} it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | std {:.2} | lr {:.2e}",
+        "{} it {:>6} | {:>9} samples | {:>7.0} s | {:>6.0} samples/s (collect {:.1} s, learn {:.1} s) | reward {:+.4} | episodes {:>4} | track_lin_frac {} | terrain {:.2} | vx {:?} | std {:.2} | lr {:.2e} | kl {:.4} | clip {:.3} | explained var {:.3}",
         stage, log.iteration, log.samples, log.wall_time_s, log.samples_per_s, log.collect_s, log.learn_s,
-        log.mean_reward, log.episodes, frac, log.mean_terrain_level, log.lin_vel_x, log.action_std, log.update.learning_rate
+        log.mean_reward, log.episodes, frac, log.mean_terrain_level, log.lin_vel_x, log.action_std, log.update.learning_rate,
+        log.update.kl, log.update.clip_fraction, log.update.explained_variance
     );
     if let Some(thermal) = &log.thermal {
         let rms = |value: Option<f32>| value.map_or("-".to_string(), |value| format!("{value:.3}"));

@@ -46,6 +46,9 @@ fn describe() {
     describe_gauge!("thermoloco_command_vx_max", "upper end of the vx command range, m/s");
     describe_gauge!("thermoloco_learning_rate", "learning rate after the adaptive-KL schedule");
     describe_gauge!("thermoloco_action_std", "mean action standard deviation");
+    describe_gauge!("thermoloco_kl", "mean KL of the update to the collecting policy");
+    describe_gauge!("thermoloco_clip_fraction", "fraction of samples whose PPO ratio was clipped");
+    describe_gauge!("thermoloco_explained_variance", "explained variance of the returns by the values");
     describe_gauge!("thermoloco_mean_reward", "mean reward per step");
     describe_counter!("thermoloco_chunks_accepted_total", "rollout chunks accepted");
     describe_counter!("thermoloco_chunks_stale_total", "rollout chunks rejected for an old policy version");
@@ -73,6 +76,9 @@ pub fn record_iteration(stage: &'static str, log: &IterationLog, hub: Option<&Hu
     gauge!("thermoloco_command_vx_max", &labels).set(f64::from(log.lin_vel_x[1]));
     gauge!("thermoloco_learning_rate", &labels).set(log.update.learning_rate);
     gauge!("thermoloco_action_std", &labels).set(f64::from(log.action_std));
+    gauge!("thermoloco_kl", &labels).set(log.update.kl);
+    gauge!("thermoloco_clip_fraction", &labels).set(log.update.clip_fraction);
+    gauge!("thermoloco_explained_variance", &labels).set(log.update.explained_variance);
     gauge!("thermoloco_mean_reward", &labels).set(f64::from(log.mean_reward));
     if let Some(thermal) = &log.thermal {
         gauge!("thermoloco_mean_hottest_motor_c", &labels).set(f64::from(thermal.mean_hottest_c));
