@@ -179,7 +179,7 @@ pub fn residual_heat_map(root: &Area<'_>, reports: &Reports) -> Drawn {
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(70)
-        .build_cartesian_2d((0..MOTOR_NAMES.len()).into_segmented(), (0..bands.len()).into_segmented())?;
+        .build_cartesian_2d((0..MOTOR_NAMES.len() - 1).into_segmented(), (0..bands.len() - 1).into_segmented())?;
     chart
         .configure_mesh()
         .disable_mesh()

@@ -131,7 +131,7 @@ fn outcome_bars(root: &Area<'_>, reports: &Reports) -> Drawn {
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d((0..groups.len()).into_segmented(), 0f32..100f32)?;
+        .build_cartesian_2d((0..groups.len().saturating_sub(1)).into_segmented(), 0f32..100f32)?;
     chart
         .configure_mesh()
         .disable_x_mesh()
