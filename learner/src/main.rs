@@ -10,12 +10,23 @@ use thermoloco_core::TrainConfig;
 mod cli_eval;
 mod cli_eval_args;
 mod cli_train;
+mod export_onnx;
 mod progress;
 mod report;
 
 use report::write_report;
 
 /// Thermal-aware quadruped locomotion training.
+/// What `thermoloco export` writes.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum ExportFormat {
+    /// weights.safetensors + meta.json, a checkpoint folder every command loads.
+    Safetensors,
+    /// policy.onnx (opset 17) + policy.json (deploy metadata) + check.json (inputs and the Rust
+    /// forward pass's outputs to check a runtime against).
+    Onnx,
+}
+
 #[derive(Parser, Debug)]
 #[command(name = "thermoloco", version, about)]
 struct Cli {
@@ -62,15 +73,19 @@ enum Command {
         #[command(subcommand)]
         command: cli_eval::EvalCommand,
     },
-    /// Writes the acting part of a nominal checkpoint (actor, encoder, std) as a small checkpoint
-    /// folder, the form shipped in learner/policies/.
+    /// Writes the acting part of a nominal or MTP checkpoint (actor, encoder, std): as a small
+    /// checkpoint folder (safetensors, the form shipped in learner/policies/), or as an ONNX model
+    /// with the metadata a deploy script needs (policy.onnx, policy.json, check.json).
     Export {
-        /// Checkpoint folder.
+        /// Checkpoint folder or shipped name (`default`, `nlp`).
         #[arg(long)]
         policy: PathBuf,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
+        /// What to write.
+        #[arg(long, value_enum, default_value_t = ExportFormat::Safetensors)]
+        format: ExportFormat,
     },
     /// Benchmarks.
     Bench {
@@ -368,10 +383,19 @@ fn main() -> anyhow::Result<()> {
             write_report(&report, json.as_deref())
         }
         Command::Eval { command } => cli_eval::run(command),
-        Command::Export { policy, out } => {
+        Command::Export { policy, out, format } => {
             let source = thermoloco_core::policies::load(&policy)?;
-            let path = thermoloco_core::checkpoint::export_policy(&source, &out)?;
-            println!("wrote {} (iteration {}, {} samples)", path.display(), source.meta.iteration, source.meta.samples);
+            match format {
+                ExportFormat::Safetensors => {
+                    thermoloco_core::checkpoint::export_policy(&source, &out)?;
+                }
+                ExportFormat::Onnx => {
+                    export_onnx::export(&source, &out)?;
+                    let check = export_onnx::check_examples(&source, 8)?;
+                    std::fs::write(out.join("check.json"), serde_json::to_vec(&check)?)?;
+                }
+            }
+            println!("wrote {} (iteration {}, {} samples)", out.display(), source.meta.iteration, source.meta.samples);
             Ok(())
         }
         Command::Bench { command: BenchCommand::Ingest { actors, envs, rounds, json } } => {

@@ -12,6 +12,12 @@ pub mod v1 {
     tonic::include_proto!("thermoloco.v1");
 }
 
+/// The ONNX model messages of `proto/onnx/onnx.proto` (onnx 1.20.0, Apache-2.0), for the exporter.
+#[allow(missing_docs, clippy::all)]
+pub mod onnx {
+    tonic::include_proto!("onnx");
+}
+
 use v1::{DType, Tensor};
 
 /// A tensor that does not match what the receiver expects; names the tensor and what is wrong.

@@ -1,0 +1,46 @@
+//! `thermoloco export --format onnx` of the shipped policies, run with onnxruntime (installed into
+//! target/py-venv by `make python-client`) against the pure-Rust forward pass's actions on seeded
+//! random and on recorded histories, within 1e-5.
+
+use std::process::Command;
+
+use thermoloco_tests::{binary, python};
+
+const RUN: &str = r#"
+import json, sys
+import numpy as np, onnxruntime as ort
+folder = sys.argv[1]
+session = ort.InferenceSession(folder + "/policy.onnx")
+check = json.load(open(folder + "/check.json"))
+meta = json.load(open(folder + "/policy.json"))
+history = np.array(check["history"], dtype=np.float32)
+assert session.get_inputs()[0].name == "history" and session.get_inputs()[0].shape[1] == meta["inputs"]["history"]["shape"][1]
+actions = session.run(["actions"], {"history": history})[0]
+expected = np.array(check["actions"], dtype=np.float32)
+print(json.dumps({"rows": int(actions.shape[0]), "max_error": float(np.abs(actions - expected).max()),
+                  "largest_action": float(np.abs(expected).max()), "joints": len(meta["joint_names"])}))
+"#;
+
+#[test]
+fn exported_onnx_policies_act_as_the_rust_forward_pass() {
+    for policy in ["default", "nlp"] {
+        let out = std::env::temp_dir().join(format!("thermoloco-export-{policy}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let exported = Command::new(binary("thermoloco"))
+            .args(["export", "--policy", policy, "--format", "onnx", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(exported.status.success(), "{policy}: {}", String::from_utf8_lossy(&exported.stderr));
+        let run = Command::new(python()).args(["-c", RUN]).arg(&out).output().unwrap();
+        assert!(run.status.success(), "{policy}: {}", String::from_utf8_lossy(&run.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+        // 8 random and 8 recorded histories; actions of order 1, so an error below 1e-5 is the
+        // same graph, not a near miss.
+        assert_eq!(report["rows"], 16, "{policy}: {report}");
+        assert_eq!(report["joints"], 12, "{policy}: {report}");
+        assert!(report["largest_action"].as_f64().unwrap() > 0.1, "{policy}: {report}");
+        assert!(report["max_error"].as_f64().unwrap() < 1e-5, "{policy}: {report}");
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
