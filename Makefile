@@ -37,12 +37,12 @@ test: setup test-unit test-slow test-cluster
 test-unit: setup
 	MKL_CBWR=AUTO,STRICT $(CARGO) test --release --workspace --exclude thermoloco-tests -- --test-threads=1
 
-## The Python client of the Evaluator (proto/python), tensorboard and onnxruntime (the event-file and export tests), installed into target/py-venv with the
+## The Python client of the Evaluator (proto/python), tensorboard, onnxruntime and mujoco (the event-file, export and sim2sim tests), installed into target/py-venv with the
 ## grpcio-tools that generated it; fails when the generated code no longer matches the proto.
 PY_VENV ?= target/py-venv
 python-client:
 	@[ -x $(PY_VENV)/bin/python ] || $(PYTHON) -m venv $(PY_VENV)
-	$(PY_VENV)/bin/pip install --quiet --disable-pip-version-check grpcio-tools==1.86.0 tensorboard==2.22.0 onnxruntime==1.24.4 ./proto/python
+	$(PY_VENV)/bin/pip install --quiet --disable-pip-version-check grpcio-tools==1.86.0 tensorboard==2.22.0 onnxruntime==1.24.4 mujoco==4.0.1 ./proto/python
 	PYTHON=$(abspath $(PY_VENV))/bin/python bash proto/python/generate.sh --check
 
 ## The slower suites (fault and evaluation tests start the real `thermoloco`, `thermoloco-actor`,
