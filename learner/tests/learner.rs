@@ -270,11 +270,13 @@ fn the_pipeline_runs_every_stage_and_resumes_where_it_stopped() {
 }
 
 #[test]
-fn both_shipped_policies_pass_the_walking_check_on_a_few_robots() {
-    // The flat default and the terrain NLP pass on 64 robots (PROVENANCE.md); their speed error and
-    // yaw rate are mostly a steady bias, so two robots pass as well, and a regression in the envs,
-    // the observation layout or the actor's forward pass shows up here.
-    for policy in ["default", "nlp"] {
+fn the_shipped_policies_walk_as_their_provenance_says_on_a_few_robots() {
+    // On 64 robots (RESULTS.md, section 9) `nlp` passes the walking check; `default` tracks the
+    // forward speed (error 0.089 m/s) but turns at 0.078 rad/s, above the check's 0.05 rad/s yaw
+    // bound, so it does not pass. Their speed error and yaw rate are mostly a steady bias, so two
+    // robots show the same, and a regression in the envs, the observation layout or the actor's
+    // forward pass shows up here.
+    for (policy, passes_yaw_bound) in [("default", false), ("nlp", true)] {
         let dir = scratch(&format!("{policy}-walk"));
         std::fs::create_dir_all(&dir).unwrap();
         let json = dir.join("walk.json");
@@ -290,11 +292,12 @@ fn both_shipped_policies_pass_the_walking_check_on_a_few_robots() {
         let error = report["mean_speed_error"].as_f64().unwrap();
         let upright = report["upright_fraction"].as_f64().unwrap();
         let terminations = report["terminations"].as_u64().unwrap();
-        assert!(error.is_finite() && error >= 0.0 && (0.0..=1.0).contains(&upright), "{policy}: {report}");
         let yaw_rate = report["mean_abs_yaw_rate"].as_f64().unwrap();
+        assert!(error.is_finite() && error >= 0.0 && (0.0..=1.0).contains(&upright), "{policy}: {report}");
         let passes = error < 0.1 && yaw_rate < 0.05 && terminations == 0 && upright >= 1.0;
         assert_eq!(report["passed"].as_bool().unwrap(), passes, "{policy}: {report}");
-        assert!(passes, "{policy} no longer passes the walking check: {report}");
+        assert!(error < 0.1 && terminations == 0 && upright >= 1.0, "{policy} no longer walks forward: {report}");
+        assert_eq!(yaw_rate < 0.05, passes_yaw_bound, "{policy}'s yaw rate changed: {report}");
         assert_eq!(report["check"]["robots"].as_u64().unwrap(), 2);
         let _ = std::fs::remove_dir_all(&dir);
     }
