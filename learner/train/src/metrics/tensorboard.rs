@@ -183,8 +183,8 @@ mod tests {
     fn crc32c_and_its_mask_match_the_published_check_values() {
         // CRC-32C's check value (the CRC of "123456789"), RFC 3720 appendix B.4.
         assert_eq!(CRC32C.checksum(b"123456789"), 0xe306_9283);
-        let crc = 0xe306_9283u32;
-        assert_eq!(masked_crc32c(b"123456789"), ((crc >> 15) | (crc << 17)).wrapping_add(0xa282_ead8));
+        // Masked: 0xe3069283 rotated right by 15 bits is 0x2507c60d, plus 0xa282ead8.
+        assert_eq!(masked_crc32c(b"123456789"), 0xc78a_b0e5);
     }
 
     #[test]
