@@ -13,7 +13,6 @@ use thermoloco_actor::client::{self, ActorOptions};
 use thermoloco_core::TrainConfig;
 use thermoloco_service::server::{self, ServerTls};
 use thermoloco_service::HubSlot;
-use thermoloco_train::metrics::print::print_progress;
 use thermoloco_train::metrics::{prometheus, IterationLog};
 use thermoloco_train::pipeline::{self, Rollouts, StageKind};
 use thermoloco_train::Runner;
@@ -74,10 +73,15 @@ fn stage_kind(args: &TrainArgs) -> anyhow::Result<Option<StageKind>> {
 fn run_pipeline(args: &TrainArgs, config: &TrainConfig, rollouts: &Rollouts) -> anyhow::Result<()> {
     std::fs::create_dir_all(&config.run_dir).with_context(|| format!("cannot create {}", config.run_dir.display()))?;
     // The runner has recorded the iteration (Prometheus gauges, then metrics.jsonl) before this.
-    let mut progress = |runner: &Runner, log: &IterationLog| print_progress(runner.config.env.stage.name(), log);
+    let bar = crate::progress::TrainBar::new();
+    let mut progress = |runner: &Runner, log: &IterationLog| {
+        let total = args.iterations.unwrap_or_else(|| runner.config.stage_iterations());
+        bar.update(runner.config.env.stage.name(), total, log);
+    };
     let Some(kind) = stage_kind(args)? else {
         println!("training the pipeline (nominal, residual, mtp, mtp fine-tuning) in {}", config.run_dir.display());
         pipeline::run_all_with(config, rollouts, &mut progress)?;
+        bar.finish();
         return Ok(());
     };
     let mut config = pipeline::stage_config(config, kind);
@@ -100,6 +104,7 @@ fn run_pipeline(args: &TrainArgs, config: &TrainConfig, rollouts: &Rollouts) -> 
         rollouts,
         &mut progress,
     )?;
+    bar.finish();
     println!("final checkpoint {}", path.display());
     Ok(())
 }

@@ -1,4 +1,5 @@
-//! The progress bar of `thermoloco eval` (indicatif, on a terminal; a line per tenth otherwise).
+//! The progress bars of `thermoloco eval` (indicatif, on a terminal; a line per tenth otherwise)
+//! and of `thermoloco train` (on a terminal; the iteration lines otherwise).
 
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -49,6 +50,53 @@ impl Bar {
     pub fn finish(&self) {
         if let Some(bar) = &self.bar {
             bar.finish_and_clear();
+        }
+    }
+}
+
+/// The progress bar of `thermoloco train` (indicatif, on a terminal): stage, iteration of total,
+/// samples/s, ETA and the headline figures, with each iteration's line printed above it; without
+/// a terminal (CI, docker logs) only the lines.
+pub(crate) struct TrainBar {
+    bar: Option<ProgressBar>,
+}
+
+impl TrainBar {
+    /// A bar on stderr when it is a terminal.
+    pub fn new() -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = ProgressBar::new(1);
+            let style = ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} it | {msg} | eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> ");
+            bar.set_style(style);
+            bar
+        });
+        Self { bar }
+    }
+
+    /// Shows iteration `log.iteration` of `total` of `stage` and prints its line.
+    pub fn update(&self, stage: &str, total: usize, log: &thermoloco_train::metrics::IterationLog) {
+        let print = || thermoloco_train::metrics::print::print_progress(stage, log);
+        let Some(bar) = &self.bar else {
+            print();
+            return;
+        };
+        bar.suspend(print);
+        bar.set_prefix(stage.to_string());
+        bar.set_length(total.max(log.iteration) as u64);
+        bar.set_position(log.iteration as u64);
+        let frac = log.track_lin_frac.map_or("-".to_string(), |value| format!("{value:.2}"));
+        bar.set_message(format!(
+            "{:.0} samples/s | reward {:+.4} | track_lin_frac {frac} | terrain {:.2} | kl {:.4}",
+            log.samples_per_s, log.mean_reward, log.mean_terrain_level, log.update.kl
+        ));
+    }
+
+    /// Leaves the bar at its last state, on its own line.
+    pub fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish();
         }
     }
 }
