@@ -17,13 +17,28 @@ fn standing_config(num_envs: usize) -> EnvConfig {
     }
 }
 
+/// `config` with the robot file's joint losses (damping motors, armature, friction) on.
+fn with_joint_losses(mut config: EnvConfig) -> EnvConfig {
+    config.sim.joint_losses = true;
+    config
+}
+
 fn rough_grid() -> TerrainConfig {
     TerrainConfig { num_levels: 10, num_columns: 10, border_m: 5.0, max_initial_level: 9, ..TerrainConfig::default() }
 }
 
 #[test]
 fn standing_keeps_height_and_carries_the_weight() {
-    let mut envs = VecEnv::new(standing_config(1), 1).unwrap();
+    stands_and_carries_the_weight(standing_config(1));
+}
+
+#[test]
+fn with_joint_losses_standing_keeps_height_and_carries_the_weight() {
+    stands_and_carries_the_weight(with_joint_losses(standing_config(1)));
+}
+
+fn stands_and_carries_the_weight(config: EnvConfig) {
+    let mut envs = VecEnv::new(config, 1).unwrap();
     let zeros = vec![0.0; 12];
     let mut heights = Vec::new();
     let mut force_sums = Vec::new();
@@ -99,7 +114,8 @@ fn rapier3d_vector(x: f32, y: f32, z: f32) -> thermoloco_envs::sim::Vector {
 
 #[test]
 fn random_actions_on_the_rough_grid_never_yield_nan() {
-    let config = EnvConfig { num_envs: 100, terrain: rough_grid(), ..EnvConfig::default() };
+    // With the joint losses on (their damping motors are the one implicit part of the joints).
+    let config = with_joint_losses(EnvConfig { num_envs: 100, terrain: rough_grid(), ..EnvConfig::default() });
     let mut envs = VecEnv::new(config, 2).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let normal = Normal::new(0.0f32, 1.0).unwrap();

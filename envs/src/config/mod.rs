@@ -180,8 +180,9 @@ pub struct SimConfig {
     /// rapier's continuous collision detection (off: measured 20 % of a flat step with no effect on
     /// the fidelity suite; a foot moves under 2 cm per 5 ms step, less than its radius).
     pub continuous_collision: bool,
-    /// The robot file's joint losses: damping, rotor inertia (armature) and Coulomb friction (on;
-    /// off gives the frictionless joints every policy before them was trained on).
+    /// The robot file's joint losses: damping, rotor inertia (armature) and Coulomb friction (off:
+    /// the frictionless joints the thermal model was calibrated with; with Menagerie's losses on,
+    /// the calibration's scripted trot reaches 60 C in 73 s instead of about 5 min, measured).
     pub joint_losses: bool,
 }
 
@@ -194,7 +195,7 @@ impl Default for SimConfig {
             episode_length_s: 20.0,
             robots_per_world: 16,
             continuous_collision: false,
-            joint_losses: true,
+            joint_losses: false,
         }
     }
 }
