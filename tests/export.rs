@@ -4,7 +4,7 @@
 
 use std::process::Command;
 
-use thermoloco_tests::{binary, python};
+use thermoloco_tests::{export_onnx, python};
 
 const RUN: &str = r#"
 import json, sys
@@ -24,14 +24,7 @@ print(json.dumps({"rows": int(actions.shape[0]), "max_error": float(np.abs(actio
 #[test]
 fn exported_onnx_policies_act_as_the_rust_forward_pass() {
     for policy in ["default", "nlp"] {
-        let out = std::env::temp_dir().join(format!("thermoloco-export-{policy}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&out);
-        let exported = Command::new(binary("thermoloco"))
-            .args(["export", "--policy", policy, "--format", "onnx", "--out"])
-            .arg(&out)
-            .output()
-            .unwrap();
-        assert!(exported.status.success(), "{policy}: {}", String::from_utf8_lossy(&exported.stderr));
+        let out = export_onnx(policy, "export");
         let run = Command::new(python()).args(["-c", RUN]).arg(&out).output().unwrap();
         assert!(run.status.success(), "{policy}: {}", String::from_utf8_lossy(&run.stderr));
         let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();

@@ -40,3 +40,17 @@ pub fn wait_for_port(port: u16, timeout: std::time::Duration) {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
 }
+
+/// Exports the shipped or checkpointed `policy` with `thermoloco export --format onnx` into a fresh
+/// temporary folder named after `suite`, and returns the folder.
+pub fn export_onnx(policy: &str, suite: &str) -> PathBuf {
+    let out = std::env::temp_dir().join(format!("thermoloco-{suite}-{policy}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let exported = std::process::Command::new(binary("thermoloco"))
+        .args(["export", "--policy", policy, "--format", "onnx", "--out"])
+        .arg(&out)
+        .output()
+        .expect("thermoloco runs");
+    assert!(exported.status.success(), "{policy}: {}", String::from_utf8_lossy(&exported.stderr));
+    out
+}

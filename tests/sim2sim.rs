@@ -4,19 +4,12 @@
 
 use std::process::Command;
 
-use thermoloco_tests::{binary, python, workspace};
+use thermoloco_tests::{export_onnx, python, workspace};
 
 #[test]
 fn the_shipped_policies_walk_in_mujoco_from_their_onnx_export() {
     for policy in ["default", "nlp"] {
-        let out = std::env::temp_dir().join(format!("thermoloco-sim2sim-{policy}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&out);
-        let exported = Command::new(binary("thermoloco"))
-            .args(["export", "--policy", policy, "--format", "onnx", "--out"])
-            .arg(&out)
-            .output()
-            .unwrap();
-        assert!(exported.status.success(), "{policy}: {}", String::from_utf8_lossy(&exported.stderr));
+        let out = export_onnx(policy, "sim2sim");
         let run = Command::new(python())
             .arg(workspace().join("deploy/mujoco/deploy_mujoco.py"))
             .arg("--policy")

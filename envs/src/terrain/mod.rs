@@ -260,19 +260,11 @@ impl Terrain {
                     columns: config.num_columns,
                 })
             }
-            TerrainKind::StairsCourse | TerrainKind::SlopeCourse => {
-                let (grid, origin) = generate::build_course(config);
-                Ok(Self {
-                    config: config.clone(),
-                    grid: Some(grid),
-                    origins: vec![origin],
-                    column_kinds: vec![TileKind::Course],
-                    levels: 1,
-                    columns: 1,
-                })
-            }
-            TerrainKind::LongCourse => {
-                let (grid, origin) = long_course::build(config, config.long_course_length_m, &mut rng);
+            TerrainKind::StairsCourse | TerrainKind::SlopeCourse | TerrainKind::LongCourse => {
+                let (grid, origin) = match config.kind {
+                    TerrainKind::LongCourse => long_course::build(config, config.long_course_length_m, &mut rng),
+                    _ => generate::build_course(config),
+                };
                 Ok(Self {
                     config: config.clone(),
                     grid: Some(grid),

@@ -8,7 +8,6 @@
 use serde::Serialize;
 use thermoloco_actor::ActingPolicy;
 use thermoloco_core::TrainConfig;
-use thermoloco_envs::config::RandomizationConfig;
 use thermoloco_envs::layout::NUM_JOINTS;
 use thermoloco_envs::terrain::long_course::{lap_section, LapSection, LAP_M, RUN_UP_M, WIDTH_M};
 use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
@@ -207,13 +206,7 @@ fn course_env(trained: &TrainConfig, settings: &LongCourse) -> EnvConfig {
             long_course_length_m: settings.length_m,
             ..trained.env.terrain.clone()
         },
-        randomization: RandomizationConfig {
-            added_mass_kg: [settings.payload_kg, settings.payload_kg],
-            xy_offset_m: 0.3,
-            friction: trained.env.randomization.friction,
-            com_shift_m: trained.env.randomization.com_shift_m,
-            ..RandomizationConfig::none()
-        },
+        randomization: crate::terrain_trials::course_randomization(trained, settings.payload_kg),
         ..trained.env.clone()
     };
     env.sim.episode_length_s = settings.time_limit_s + 10.0;

@@ -171,19 +171,25 @@ impl TerrainTrialsReport {
     }
 }
 
+/// The randomisation of a course walk: a fixed `payload_kg`, spawn points within +-0.3 m, and the
+/// friction and centre-of-mass shift ranges the policy was trained under; nothing else.
+pub fn course_randomization(trained: &TrainConfig, payload_kg: f32) -> RandomizationConfig {
+    RandomizationConfig {
+        added_mass_kg: [payload_kg, payload_kg],
+        xy_offset_m: 0.3,
+        friction: trained.env.randomization.friction,
+        com_shift_m: trained.env.randomization.com_shift_m,
+        ..RandomizationConfig::none()
+    }
+}
+
 /// The envs' settings on one course (the start temperature is set by `envs_from`).
 fn trial_env(trained: &TrainConfig, settings: &TerrainTrials, terrain: TerrainKind) -> EnvConfig {
     let mut env = EnvConfig {
         num_envs: settings.trials,
         seed: settings.seed,
         terrain: TerrainConfig { kind: terrain, ..trained.env.terrain.clone() },
-        randomization: RandomizationConfig {
-            added_mass_kg: [settings.payload_kg, settings.payload_kg],
-            xy_offset_m: 0.3,
-            friction: trained.env.randomization.friction,
-            com_shift_m: trained.env.randomization.com_shift_m,
-            ..RandomizationConfig::none()
-        },
+        randomization: course_randomization(trained, settings.payload_kg),
         sim: SimConfig { episode_length_s: RULES.time_limit_s + 10.0, ..trained.env.sim.clone() },
         ..trained.env.clone()
     };
