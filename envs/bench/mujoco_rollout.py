@@ -1,9 +1,9 @@
 """MuJoCo side of `envs-bench`: the same A1 protocol in MuJoCo's C rollout, one thread.
 
-Usage: python3 mujoco_rollout.py --model mujoco_a1.xml [--hfield FILE] [--lite] --nbatch 64 --steps 200
+Usage: python3 mujoco_rollout.py --model mujoco_a1.xml [--hfield FILE] [--lite] [--joint-losses] --nbatch 64 --steps 200
 
 Model edits (as the issue asks): meshes, textures and visual geoms stripped; joint damping and
-frictionloss zeroed; position actuators become the explicit PD law tau = 40 (q* - q) - 1.0 qdot clipped at
+frictionloss zeroed (kept as Menagerie has them with --joint-losses); position actuators become the explicit PD law tau = 40 (q* - q) - 1.0 qdot clipped at
 33.5 N m; dt 0.005; self-collisions off. --lite switches to the peer's contacts (pyramidal cone, no impratio,
 foot condim 3); without it Menagerie's (elliptic cone, impratio 100). The heightfield file holds
 u32 nx, u32 ny, f32 scale, then nx*ny f32 heights (index ix + iy*nx), the exact grid rapier collides with.
@@ -25,7 +25,7 @@ KP, KD, TORQUE = 40.0, 1.0, 33.5
 Q0 = np.array([-0.1, 0.8, -1.5, 0.1, 0.8, -1.5, -0.1, 1.0, -1.5, 0.1, 1.0, -1.5])
 
 
-def build_xml(path, lite, hfield):
+def build_xml(path, lite, hfield, joint_losses=False):
     root = ET.parse(path).getroot()
     compiler = root.find("compiler")
     compiler.attrib.pop("meshdir", None)
@@ -47,7 +47,7 @@ def build_xml(path, lite, hfield):
                 parent.remove(geom)
     for default in root.iter("default"):
         joint = default.find("joint")
-        if joint is not None:
+        if joint is not None and not joint_losses:
             joint.set("damping", "0")
             joint.set("frictionloss", "0")
         position = default.find("position")
@@ -90,12 +90,13 @@ def main():
     parser.add_argument("--model", required=True)
     parser.add_argument("--hfield")
     parser.add_argument("--lite", action="store_true")
+    parser.add_argument("--joint-losses", action="store_true", help="keep Menagerie's damping and frictionloss")
     parser.add_argument("--nbatch", type=int, default=64)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--origins", help="comma-separated x:y:z spawn origins")
     args = parser.parse_args()
     hfield = read_hfield(args.hfield) if args.hfield else None
-    model = mujoco.MjModel.from_xml_string(build_xml(args.model, args.lite, hfield))
+    model = mujoco.MjModel.from_xml_string(build_xml(args.model, args.lite, hfield, args.joint_losses))
     if hfield is not None:
         nx, ny, scale, heights = hfield
         low, high = heights.min(), heights.max()

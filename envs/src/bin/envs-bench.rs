@@ -50,6 +50,10 @@ struct Args {
     /// Python interpreter with the `mujoco` package.
     #[arg(long, default_value = "python3")]
     python: String,
+    /// The joint losses on both sides: rapier's `sim.joint_losses` and Menagerie's damping and
+    /// frictionloss kept in MuJoCo (without it both are frictionless).
+    #[arg(long)]
+    joint_losses: bool,
 }
 
 fn rough_grid() -> TerrainConfig {
@@ -69,9 +73,11 @@ fn measure(
     threads: usize,
     steps: usize,
     robots_per_world: usize,
+    joint_losses: bool,
 ) -> anyhow::Result<f64> {
     let mut config = EnvConfig { num_envs, terrain: terrain.clone(), ..EnvConfig::default() };
     config.sim.robots_per_world = robots_per_world;
+    config.sim.joint_losses = joint_losses;
     let mut envs = VecEnv::new(config, threads)?;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let normal = Normal::new(0.0f32, 1.0)?;
@@ -158,6 +164,9 @@ fn run_mujoco(
     if lite {
         command.arg("--lite");
     }
+    if args.joint_losses {
+        command.arg("--joint-losses");
+    }
     let output = command.env("OMP_NUM_THREADS", "1").output().context("cannot start python for the MuJoCo side")?;
     if !output.status.success() {
         bail!("mujoco rollout failed: {}", String::from_utf8_lossy(&output.stderr));
@@ -170,12 +179,13 @@ fn run_mujoco(
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     let mut report = Map::new();
+    report.insert("joint_losses".into(), json!(args.joint_losses));
     let terrains = [("flat", TerrainConfig::flat()), ("rough", rough_grid())];
     for (name, terrain) in terrains.iter().filter(|(name, _)| args.terrains.iter().any(|wanted| wanted == name)) {
         for threads in &args.threads {
             for size in &args.sizes {
                 for (index, per_world) in args.robots_per_world.iter().enumerate() {
-                    let rate = measure(terrain, *size, *threads, args.steps, *per_world)?;
+                    let rate = measure(terrain, *size, *threads, args.steps, *per_world, args.joint_losses)?;
                     println!(
                         "rapier {name} N={size} threads={threads} robots/world={per_world}: {rate:.0} policy steps/s"
                     );
