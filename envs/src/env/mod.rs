@@ -14,11 +14,13 @@ use crate::robot::RobotDescription;
 use crate::sim::{lock, new_world, BaseState, Robot, RobotWorld, SharedWorld};
 use crate::terrain::Terrain;
 use rapier3d::prelude::PhysicsWorld;
+mod losses;
 mod observe;
 mod reward;
 mod step;
 
 use crate::thermal::{MotorThermalState, OverheatEvent, ThermalModel, ThermalParams};
+pub use losses::{joint_friction_torque, FRICTION_SMOOTHING_RAD_S};
 
 /// Read-only data shared by every env of a vector.
 pub struct EnvShared {
@@ -488,38 +490,10 @@ impl Env {
     }
 }
 
-/// Joint speed below which Coulomb friction is smoothed, rad/s: friction torque f tanh(dq / this).
-/// MuJoCo solves `frictionloss` as a constraint; an explicit torque needs a smooth law, and this
-/// width keeps its slope near rest (f / 0.2 = 1 N m s/rad at the A1's 0.2 N m) at the PD's kd,
-/// which the explicit 5 ms step integrates stably.
-pub const FRICTION_SMOOTHING_RAD_S: f32 = 0.2;
-
-/// The smoothed Coulomb friction torque of a joint at joint speed `dq` (rad/s) with `friction`
-/// (N m), opposing the motion, N m (the viscous damping is a joint motor, `Robot::set_joint_damping`).
-pub fn joint_friction_torque(dq: f32, friction: f32) -> f32 {
-    -friction * (dq / FRICTION_SMOOTHING_RAD_S).tanh()
-}
-
 /// Uniform sample in [low, high] (returns low when the range is empty).
 pub(crate) fn sample(rng: &mut ChaCha8Rng, range: [f32; 2]) -> f32 {
     if range[1] <= range[0] {
         return range[0];
     }
     rng.random_range(range[0]..=range[1])
-}
-
-#[cfg(test)]
-mod joint_loss_tests {
-    use super::*;
-
-    #[test]
-    fn joint_friction_opposes_the_motion_and_is_smoothed_near_rest() {
-        assert_eq!(joint_friction_torque(0.0, 0.2), 0.0);
-        // Fast: nearly the whole 0.2 N m (tanh(15)), against the motion.
-        assert!((joint_friction_torque(3.0, 0.2) + 0.2).abs() < 1e-6);
-        assert!((joint_friction_torque(-3.0, 0.2) - 0.2).abs() < 1e-6);
-        // At the smoothing speed, tanh(1) of it.
-        let at_width = joint_friction_torque(FRICTION_SMOOTHING_RAD_S, 0.2);
-        assert!((at_width + 0.2 * 1f32.tanh()).abs() < 1e-6);
-    }
 }
