@@ -7,7 +7,7 @@ PYTHON ?= python3
 TORCH_VERSION := 2.11.0
 TORCH_CACHE ?= $(HOME)/.cache/thermoloco/torch-$(TORCH_VERSION)
 
-.PHONY: setup train test test-unit test-slow test-cluster python-client bench bench-ppo demo fmt lint clippy
+.PHONY: setup train test test-unit test-slow test-cluster python-client kubectl bench bench-ppo demo fmt lint clippy
 
 ## libtorch for tch 0.24: torch==2.11.0 from PyPI (the CUDA 13.0 build; CPU by default), installed
 ## once per machine into $(TORCH_CACHE) and reused by every clone.
@@ -37,24 +37,32 @@ test: setup test-unit test-slow test-cluster
 test-unit: setup
 	MKL_CBWR=AUTO,STRICT $(CARGO) test --release --workspace --exclude thermoloco-tests -- --test-threads=1
 
-## The Python client of the Evaluator (proto/python), tensorboard, onnxruntime and mujoco (the event-file, export and sim2sim tests), installed into target/py-venv with the
+## The Python client of the Evaluator (proto/python), tensorboard, onnxruntime, mujoco, rerun-sdk and kubernetes-validate
+## (the event-file, export, sim2sim, replay and manifest tests), installed into target/py-venv with the
 ## grpcio-tools that generated it; fails when the generated code no longer matches the proto.
 PY_VENV ?= target/py-venv
 python-client:
 	@[ -x $(PY_VENV)/bin/python ] || $(PYTHON) -m venv $(PY_VENV)
-	$(PY_VENV)/bin/pip install --quiet --disable-pip-version-check grpcio-tools==1.86.0 tensorboard==2.22.0 onnxruntime==1.24.4 mujoco==4.0.1 ./proto/python
+	$(PY_VENV)/bin/pip install --quiet --disable-pip-version-check grpcio-tools==1.86.0 tensorboard==2.22.0 onnxruntime==1.24.4 mujoco==4.0.1 rerun-sdk==0.36.3 kubernetes-validate==1.37.0 ./proto/python
 	PYTHON=$(abspath $(PY_VENV))/bin/python bash proto/python/generate.sh --check
 
 ## The slower suites (fault and evaluation tests start the real `thermoloco`, `thermoloco-actor`,
-## `thermoloco-evaluator` binaries and the Python client).
-test-slow: setup python-client
-	$(CARGO) build --release --bins
+## `thermoloco-evaluator` binaries and the Python client); the binaries are built with replays
+## (cargo feature `replay`), whose unit tests run here too.
+test-slow: setup python-client kubectl
+	$(CARGO) build --release --bins --features thermoloco-learner/replay
+	$(CARGO) test --release -p thermoloco-eval --features replay --lib replay
 	$(CARGO) test --release -p thermoloco-tests -- --test-threads=1
 
 ## The cluster suite: images from host binaries (base image made locally once), a learner and 2 actor
 ## containers; kill an actor, restart the learner, check training goes on and resumes.
 test-cluster: setup
 	bash deploy/test-cluster.sh
+
+## kubectl renders the Kubernetes manifests in the manifest test; where the machine has none,
+## Debian's kubernetes-client provides it.
+kubectl:
+	@command -v kubectl >/dev/null || { apt-get update -qq && apt-get install -y -qq kubernetes-client; }
 
 BENCH_VENV ?= target/bench-venv
 
@@ -84,6 +92,7 @@ fmt:
 lint: setup
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
+	$(CARGO) clippy --release -p thermoloco-eval -p thermoloco-learner --all-targets --features thermoloco-learner/replay -- -D warnings
 	@for crate in thermoloco-core thermoloco-eval thermoloco-service thermoloco-actor; do \
 		if $(CARGO) tree -p $$crate -e normal,build --prefix none | grep -qE '^(tch|torch-sys) '; then \
 			echo "$$crate must not depend on libtorch"; exit 1; \

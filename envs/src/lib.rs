@@ -20,6 +20,6 @@ pub mod rewards;
 pub mod vec_env;
 
 pub use env::{EndReason, EpisodeReport};
-pub use vec_env::{StepBuffers, VecEnv};
+pub use vec_env::{StepBuffers, StepObserver, VecEnv};
 pub mod calibration;
 pub mod gait;

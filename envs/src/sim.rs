@@ -312,6 +312,17 @@ impl Robot {
         }
     }
 
+    /// World poses (position m, orientation) of the base, then of each link in joint order: 13.
+    pub fn link_poses(&self, world: &PhysicsWorld) -> Vec<(Vector, Rotation)> {
+        std::iter::once(self.base)
+            .chain(self.links.iter().copied())
+            .map(|handle| {
+                let pose = world.bodies[handle].position();
+                (pose.translation, pose.rotation)
+            })
+            .collect()
+    }
+
     /// World positions (m) and velocities (m/s) of the foot sphere centres.
     pub fn foot_kinematics(&self, world: &PhysicsWorld) -> ([Vector; 4], [Vector; 4]) {
         let mut positions = [Vector::ZERO; 4];
@@ -424,6 +435,11 @@ impl<'a> RobotWorld<'a> {
     /// Joint positions (rad) and velocities (rad/s), each shape [num_joints].
     pub fn joint_state(&self, q: &mut [f32], dq: &mut [f32]) {
         self.robot.joint_state(&lock(self.world), q, dq);
+    }
+
+    /// World poses of the base and then each link in joint order (13).
+    pub fn link_poses(&self) -> Vec<(Vector, Rotation)> {
+        self.robot.link_poses(&lock(self.world))
     }
 
     /// World positions (m) and velocities (m/s) of the foot sphere centres.

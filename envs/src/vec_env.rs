@@ -36,6 +36,12 @@ pub struct StepBuffers {
     pub time_outs: Vec<u8>,
 }
 
+/// Something that watches every step of a [`VecEnv`] (a replay recorder); it reads, never changes.
+pub trait StepObserver: Send {
+    /// Called after each policy step with the envs, their terrain and the step's number (1 first).
+    fn observe(&mut self, envs: &[Env], terrain: &Terrain, step: u64);
+}
+
 /// A vector of environments with its own rayon pool.
 pub struct VecEnv {
     shared: EnvShared,
@@ -43,6 +49,8 @@ pub struct VecEnv {
     pool: rayon::ThreadPool,
     buffers: StepBuffers,
     reports: Vec<Vec<EpisodeReport>>,
+    observer: Option<Box<dyn StepObserver>>,
+    steps: u64,
 }
 
 impl VecEnv {
@@ -89,7 +97,8 @@ impl VecEnv {
             dones: vec![0; count],
             time_outs: vec![0; count],
         };
-        let mut vec_env = Self { shared, envs, pool, buffers, reports: vec![Vec::new(); count] };
+        let mut vec_env =
+            Self { shared, envs, pool, buffers, reports: vec![Vec::new(); count], observer: None, steps: 0 };
         vec_env.observe_all();
         Ok(vec_env)
     }
@@ -212,6 +221,10 @@ impl VecEnv {
                 .zip(groups)
                 .for_each(|((envs, reports), outs)| step_world(shared, envs, outs, reports, nominal, residual));
         });
+        self.steps += 1;
+        if let Some(observer) = self.observer.as_mut() {
+            observer.observe(&self.envs, &self.shared.terrain, self.steps);
+        }
         Ok(&self.buffers)
     }
 
@@ -313,6 +326,11 @@ impl VecEnv {
     /// The envs (read access for tools and tests).
     pub fn envs(&self) -> &[Env] {
         &self.envs
+    }
+
+    /// Sets the observer called after every step (replaces any earlier one).
+    pub fn set_observer(&mut self, observer: Box<dyn StepObserver>) {
+        self.observer = Some(observer);
     }
 
     /// Mutable envs (evaluation scenarios set commands and states).

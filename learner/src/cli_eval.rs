@@ -129,7 +129,10 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 }
 
 /// Runs `request` on `--server`, or on a loopback evaluator; writes the results folder.
-fn evaluate(output: &OutputArgs, request: EvaluateRequest) -> anyhow::Result<EvaluationResult> {
+fn evaluate(output: &OutputArgs, mut request: EvaluateRequest) -> anyhow::Result<EvaluationResult> {
+    if output.record.is_some() {
+        request.parameters.get_or_insert_with(Default::default).replay_robots = Some(output.record_robots);
+    }
     let result = runtime()?.block_on(async {
         let (mut connected, loopback) = connect(&output.server, &request.policies).await?;
         let bar = crate::progress::Bar::new(&request.scenario);
@@ -146,6 +149,12 @@ fn evaluate(output: &OutputArgs, request: EvaluateRequest) -> anyhow::Result<Eva
         .map_or_else(|| PathBuf::from(format!("eval-results/{:06}-{}", result.id, result.scenario)), Path::to_path_buf);
     write_result_folder(&folder, &result).with_context(|| format!("cannot write {}", folder.display()))?;
     eprintln!("results in {}", folder.display());
+    if let Some(path) = &output.record {
+        let replay =
+            result.files.iter().find(|file| file.name == "replay.rrd").context("the result carries no replay")?;
+        std::fs::write(path, &replay.content).with_context(|| format!("cannot write --record {}", path.display()))?;
+        eprintln!("replay in {} (open it with `rerun {}`)", path.display(), path.display());
+    }
     Ok(result)
 }
 

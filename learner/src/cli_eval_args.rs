@@ -37,6 +37,13 @@ pub(crate) struct OutputArgs {
     /// Where to write the JSON report too (walk, long-horizon: the policy's report; others: result.json).
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write a replay of the evaluation (a rerun recording: `rerun FILE`) to FILE; needs an evaluator
+    /// built with the `replay` feature (this binary: `cargo build --release --features replay`).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Robots of each run the replay records (1 to 8).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
+    pub record_robots: u32,
 }
 
 /// The walking check's robots, command and seed (`eval walk` and `eval sweep`).

@@ -34,6 +34,14 @@ pub enum EvalError {
     /// The envs failed.
     #[error(transparent)]
     Env(#[from] thermoloco_envs::EnvError),
+    /// A replay was asked of an evaluator built without the `replay` feature.
+    #[error(
+        "this evaluator was built without replays (cargo feature `replay`); `parameters.replay_robots` must be unset"
+    )]
+    ReplayUnavailable,
+    /// The replay recording failed.
+    #[error("replay: {0}")]
+    Replay(String),
 }
 
 /// Shorthand result type of the evaluation crate.

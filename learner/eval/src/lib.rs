@@ -17,6 +17,8 @@ pub mod long_course;
 pub mod long_horizon;
 pub mod outcome;
 pub mod plots;
+#[cfg(feature = "replay")]
+pub mod replay;
 pub mod scenario;
 pub mod service;
 pub mod step_commands;

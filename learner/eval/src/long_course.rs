@@ -238,6 +238,7 @@ pub fn run(
     let dt = env.policy_dt();
     let steps_per_second = (1.0 / dt).round().max(1.0) as usize;
     let mut envs = envs_with(env, settings.motor_c, settings.ambient_c, settings.protection, control.threads)?;
+    control.watch(&mut envs, "long_course");
     let start_x = RUN_UP_M;
     let mut walkers: Vec<Walker> =
         (0..settings.robots).map(|_| Walker { peak_c: settings.motor_c, ..Walker::default() }).collect();

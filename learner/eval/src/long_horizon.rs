@@ -142,7 +142,8 @@ pub fn run(
     let env = walk_env(trained, scenario);
     env.validate()?;
     let dt = env.policy_dt();
-    let envs = VecEnv::new(env, control.threads)?;
+    let mut envs = VecEnv::new(env, control.threads)?;
+    control.watch(&mut envs, "long_horizon");
     let layout = envs.layout().clone();
     let (velocity_offset, _) = layout.critic_block("base_lin_vel").expect("critic carries the base velocity");
     let (command_offset, _) = layout.critic_block("commands").expect("critic carries the commands");

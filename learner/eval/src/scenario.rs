@@ -296,12 +296,39 @@ pub struct Control<'a> {
     cancelled: &'a (dyn Fn() -> bool + Sync),
     /// Called with each increment of units done.
     progress: &'a mut dyn FnMut(u64),
+    /// The evaluation's replay and the policy being run, when one was asked.
+    #[cfg(feature = "replay")]
+    replay: Option<(&'a crate::replay::Replay, &'a str)>,
 }
 
 impl<'a> Control<'a> {
     /// A control that asks `cancelled` between steps and reports increments to `progress`.
     pub fn new(threads: usize, cancelled: &'a (dyn Fn() -> bool + Sync), progress: &'a mut dyn FnMut(u64)) -> Self {
-        Self { threads: threads.max(1), cancelled, progress }
+        Self {
+            threads: threads.max(1),
+            cancelled,
+            progress,
+            #[cfg(feature = "replay")]
+            replay: None,
+        }
+    }
+
+    /// Records the runs of `policy` into `replay`.
+    #[cfg(feature = "replay")]
+    pub fn with_replay(mut self, replay: &'a crate::replay::Replay, policy: &'a str) -> Self {
+        self.replay = Some((replay, policy));
+        self
+    }
+
+    /// Records the first robots of `envs` into the evaluation's replay as the run `run`, when a
+    /// replay was asked (otherwise nothing).
+    pub fn watch(&self, envs: &mut VecEnv, run: &str) {
+        #[cfg(feature = "replay")]
+        if let Some((replay, policy)) = self.replay {
+            replay.watch(envs, policy, run);
+        }
+        #[cfg(not(feature = "replay"))]
+        let _ = (envs, run);
     }
 
     /// [`EvalError::Cancelled`] once the evaluation is cancelled.
@@ -394,7 +421,7 @@ pub fn run_policy(
     control.check_cancelled()?;
     Ok(match scenario {
         Scenario::Walk(check) => {
-            let report = crate::walk::walk(policy, trained, check)?;
+            let report = crate::walk::walk_watched(policy, trained, check, control)?;
             control.advance(check.robots as u64);
             PolicyReport::Walk(report)
         }

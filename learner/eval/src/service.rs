@@ -34,7 +34,10 @@ pub fn status(error: &EvalError) -> Status {
         EvalError::Cancelled => Status::cancelled(message),
         EvalError::Busy(_) => Status::resource_exhausted(message),
         EvalError::Core(CoreError::Checkpoint { .. }) => Status::failed_precondition(message),
-        EvalError::Core(_) | EvalError::Actor(_) | EvalError::Env(_) => Status::internal(message),
+        EvalError::ReplayUnavailable => Status::failed_precondition(message),
+        EvalError::Core(_) | EvalError::Actor(_) | EvalError::Env(_) | EvalError::Replay(_) => {
+            Status::internal(message)
+        }
     }
 }
 
@@ -125,7 +128,25 @@ struct Job {
     policies: Vec<(String, thermoloco_actor::ActingPolicy, thermoloco_core::TrainConfig)>,
     cancelled: Arc<AtomicBool>,
     sender: mpsc::Sender<Result<EvaluateProgress, Status>>,
+    /// Robots per run to record into `replay.rrd`, when a replay was asked.
+    #[cfg_attr(not(feature = "replay"), allow(dead_code))]
+    replay_robots: Option<u32>,
 }
+
+/// Checks a request's `replay_robots` against this build and the bound.
+fn check_replay(replay_robots: Option<u32>) -> Result<Option<u32>, EvalError> {
+    let Some(robots) = replay_robots else { return Ok(None) };
+    if !cfg!(feature = "replay") {
+        return Err(EvalError::ReplayUnavailable);
+    }
+    if robots == 0 || robots > MAX_REPLAY_ROBOTS {
+        return Err(invalid("parameters.replay_robots", format!("must be 1 to {MAX_REPLAY_ROBOTS}, got {robots}")));
+    }
+    Ok(Some(robots))
+}
+
+/// Most robots per run a replay records.
+pub const MAX_REPLAY_ROBOTS: u32 = 8;
 
 impl EvaluatorService {
     /// A service evaluating with `config`.
@@ -139,9 +160,10 @@ impl EvaluatorService {
     }
 
     /// Checks a request and loads its policies (blocking: reads and verifies checkpoints).
-    fn prepare(&self, request: &EvaluateRequest) -> Result<(Scenario, Vec<String>), EvalError> {
+    fn prepare(&self, request: &EvaluateRequest) -> Result<(Scenario, Vec<String>, Option<u32>), EvalError> {
         let scenario =
             Scenario::from_request(&request.scenario, &parameters_of(request), request.seed, &self.config.limits)?;
+        let replay_robots = check_replay(request.parameters.as_ref().and_then(|parameters| parameters.replay_robots))?;
         if request.policies.is_empty() || request.policies.len() > self.config.max_policies {
             return Err(invalid("policies", format!("give 1 to {} policies", self.config.max_policies)));
         }
@@ -151,7 +173,7 @@ impl EvaluatorService {
                 return Err(invalid("policies", format!("`{name}` is given twice")));
             }
         }
-        Ok((scenario, request.policies.clone()))
+        Ok((scenario, request.policies.clone(), replay_robots))
     }
 
     /// Takes a slot, or [`EvalError::Busy`].
@@ -176,6 +198,15 @@ impl EvaluatorService {
         let mut done = 0u64;
         let mut last_sent = Instant::now();
         let mut reports = Vec::new();
+        #[cfg(feature = "replay")]
+        let replay = match job.replay_robots.map(crate::replay::Replay::new).transpose() {
+            Ok(replay) => replay,
+            Err(error) => {
+                drop(slot);
+                let _ = sender.blocking_send(Err(status(&error)));
+                return;
+            }
+        };
         for (name, policy, trained) in &job.policies {
             let message = format!("{} on {name}", job.scenario.name());
             let mut progress = |units: u64| {
@@ -192,7 +223,13 @@ impl EvaluatorService {
                     }));
                 }
             };
-            let mut control = Control::new(self.config.threads, &is_cancelled, &mut progress);
+            let control = Control::new(self.config.threads, &is_cancelled, &mut progress);
+            #[cfg(feature = "replay")]
+            let control = match &replay {
+                Some(replay) => control.with_replay(replay, name),
+                None => control,
+            };
+            let mut control = control;
             match scenario::run_policy(&job.scenario, policy, trained, &mut control) {
                 Ok(report) => reports.push((name.clone(), report)),
                 Err(error) => {
@@ -203,7 +240,15 @@ impl EvaluatorService {
                 }
             }
         }
-        let result = scenario::assemble(&job.scenario, &reports).map(|evaluation| EvaluationResult {
+        let assembled = scenario::assemble(&job.scenario, &reports);
+        #[cfg(feature = "replay")]
+        let assembled = assembled.and_then(|mut evaluation| {
+            if let Some(replay) = replay {
+                evaluation.files.insert("replay.rrd".to_string(), replay.finish()?);
+            }
+            Ok(evaluation)
+        });
+        let result = assembled.map(|evaluation| EvaluationResult {
             id: job.id,
             scenario: job.scenario.name().to_string(),
             policies: reports.iter().map(|(name, _)| name.clone()).collect(),
@@ -293,7 +338,7 @@ impl Evaluator for EvaluatorHandle {
     async fn evaluate(&self, request: Request<EvaluateRequest>) -> Result<Response<Self::EvaluateStream>, Status> {
         let service = self.0.clone();
         let request = request.into_inner();
-        let (scenario, names) = service.prepare(&request).map_err(|error| status(&error))?;
+        let (scenario, names, replay_robots) = service.prepare(&request).map_err(|error| status(&error))?;
         let loader = service.clone();
         let policies = tokio::task::spawn_blocking(move || {
             names
@@ -311,7 +356,7 @@ impl Evaluator for EvaluatorHandle {
         let total = scenario.units_per_policy() * policies.len() as u64;
         let started = EvaluateProgress { id, done: 0, total, message: "started".to_string(), result: None };
         let _ = sender.try_send(Ok(started));
-        let job = Job { id, scenario, policies, cancelled, sender };
+        let job = Job { id, scenario, policies, cancelled, sender, replay_robots };
         tokio::task::spawn_blocking(move || service.run_job(job, guard));
         Ok(Response::new(ReceiverStream::new(receiver)))
     }

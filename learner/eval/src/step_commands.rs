@@ -155,6 +155,7 @@ fn run_one(
     let env = step_env(trained, settings);
     let dt = env.policy_dt();
     let mut envs = envs_from(env, start_c, settings.ambient_c, control.threads)?;
+    control.watch(&mut envs, &format!("step_commands_{start_c:.0}C"));
     let steps = ((settings.before_s + settings.hold_s) / dt).round() as usize;
     let mut time_s = Vec::with_capacity(steps);
     let mut command: Vec<Vec<f32>> = (0..3).map(|_| Vec::with_capacity(steps)).collect();

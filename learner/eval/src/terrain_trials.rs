@@ -226,6 +226,7 @@ fn run_group(
     let env = trial_env(trained, settings, terrain);
     let dt = env.policy_dt();
     let mut envs = envs_from(env, start_c, settings.ambient_c, control.threads)?;
+    control.watch(&mut envs, &format!("{}_{start_c:.0}C", terrain.name()));
     let starts: Vec<_> = envs.envs().iter().map(|env| env.world().base_state().position).collect();
     let mut trackers = vec![TrialTracker::new(start_c); settings.trials];
     let steps = (RULES.time_limit_s / dt).ceil() as usize;

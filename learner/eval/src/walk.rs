@@ -21,6 +21,7 @@ use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
 use thermoloco_envs::{EnvConfig, Stage, VecEnv};
 
 use crate::error::{invalid, Result};
+use crate::scenario::Control;
 
 /// Settings of the walking check.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -109,6 +110,18 @@ pub fn standing_spawn_height() -> f32 {
 
 /// Runs the walking check with `policy` (trained under `trained`'s env settings).
 pub fn walk(policy: &ActingPolicy, trained: &TrainConfig, check: &WalkCheck) -> Result<WalkReport> {
+    let never = || false;
+    let mut ignore = |_| {};
+    walk_watched(policy, trained, check, &Control::new(1, &never, &mut ignore))
+}
+
+/// [`walk`], with its robots recorded into `control`'s replay when one was asked.
+pub fn walk_watched(
+    policy: &ActingPolicy,
+    trained: &TrainConfig,
+    check: &WalkCheck,
+    control: &Control<'_>,
+) -> Result<WalkReport> {
     let mut env = EnvConfig {
         num_envs: check.robots,
         seed: check.seed,
@@ -128,7 +141,8 @@ pub fn walk(policy: &ActingPolicy, trained: &TrainConfig, check: &WalkCheck) -> 
     env.commands.zero_below = 0.0;
     env.thermal.initial_motor_c = [check.motor_c, check.motor_c];
     env.thermal.ambient_c = [25.0, 25.0];
-    let envs = VecEnv::new(env, std::thread::available_parallelism().map_or(1, |count| count.get()))?;
+    let mut envs = VecEnv::new(env, std::thread::available_parallelism().map_or(1, |count| count.get()))?;
+    control.watch(&mut envs, &format!("walk_{:.1}mps", check.speed));
     let layout = envs.layout().clone();
     let (velocity_offset, _) = layout.critic_block("base_lin_vel").expect("critic carries the base velocity");
     let (gravity_offset, _) = layout.critic_block("projected_gravity").expect("critic carries gravity");

@@ -203,6 +203,12 @@ async fn bad_requests_get_their_status_naming_the_field_and_the_server_keeps_ser
             Code::InvalidArgument,
             "terrains",
         ),
+        (
+            // Built without replays: refused before any work; with them, 9 robots is past the bound.
+            request("walk", EvaluationParameters { replay_robots: Some(9), ..Default::default() }),
+            if cfg!(feature = "replay") { Code::InvalidArgument } else { Code::FailedPrecondition },
+            "replay_robots",
+        ),
     ];
     for (bad, code, field) in cases {
         let status = client::evaluate(&mut client, bad.clone(), |_| {}).await.unwrap_err();

@@ -6,7 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tch::nn::Module;
 use tch::{Kind, Tensor};
-use thermoloco_core::config::{HimConfig, PpoConfig};
+use thermoloco_core::config::{HimConfig, KlMeasure, PpoConfig};
 
 use tch::Device;
 use thermoloco_actor::Rollout;
@@ -54,6 +54,9 @@ pub struct UpdateStats {
     pub entropy: f64,
     /// Mean KL to the collecting policy.
     pub kl: f64,
+    /// Mean KL across each minibatch's own steps (measured only with `ppo.kl_measure = "step"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step_kl: Option<f64>,
     /// Estimator velocity MSE.
     pub estimation_loss: f64,
     /// Estimator swap loss.
@@ -272,9 +275,13 @@ impl Ppo {
             order.shuffle(rng);
             for chunk in order.chunks(minibatch).take(self.config.minibatches) {
                 let index = Tensor::from_slice(chunk).to_device(batch.actions.device());
-                self.policy_step(networks, batch, &index, &mut stats);
+                let before_step = self.policy_step(networks, batch, &index, &mut stats);
                 if let (true, Some(estimator)) = (self.him.enabled, networks.estimator()) {
                     self.estimator_step(estimator, batch, &index, columns, &mut stats);
+                }
+                if self.config.adaptive_learning_rate && self.config.kl_measure == KlMeasure::Step {
+                    let step_kl = self.adapt_to_step_kl(networks, batch, &index, &before_step);
+                    *stats.step_kl.get_or_insert(0.0) += step_kl;
                 }
                 count += 1.0;
             }
@@ -290,12 +297,43 @@ impl Ppo {
         ] {
             *value /= count;
         }
+        if let Some(step_kl) = stats.step_kl.as_mut() {
+            *step_kl /= count;
+        }
         stats.learning_rate = self.learning_rate;
         stats.explained_variance = batch.explained_variance;
         stats
     }
 
-    fn policy_step(&mut self, networks: &dyn ActorCritic, batch: &Batch, index: &Tensor, stats: &mut UpdateStats) {
+    /// The KL from the policy before the minibatch's steps (`before_step`: means [M, 12], std [M, 12])
+    /// to the policy after them, on the same minibatch; the learning rate adapts to it.
+    fn adapt_to_step_kl(
+        &mut self,
+        networks: &dyn ActorCritic,
+        batch: &Batch,
+        index: &Tensor,
+        before_step: &(Tensor, Tensor),
+    ) -> f64 {
+        let kl = tch::no_grad(|| {
+            let means = networks.action_mean(&batch.histories.index_select(0, index));
+            let std = networks.std().shallow_clone().unsqueeze(0).expand_as(&means);
+            gaussian_kl(&before_step.0, &before_step.1, &means, &std)
+        });
+        let config = &self.config;
+        tracing::debug!(kl, learning_rate = self.learning_rate, "minibatch kl across its step");
+        self.learning_rate =
+            adapt_learning_rate(self.learning_rate, kl, config.desired_kl, config.learning_rate_bounds);
+        kl
+    }
+
+    /// One PPO step on the minibatch `index`; returns the policy before it (means and std, detached).
+    fn policy_step(
+        &mut self,
+        networks: &dyn ActorCritic,
+        batch: &Batch,
+        index: &Tensor,
+        stats: &mut UpdateStats,
+    ) -> (Tensor, Tensor) {
         let config = &self.config;
         let histories = batch.histories.index_select(0, index);
         let actions = batch.actions.index_select(0, index);
@@ -315,8 +353,10 @@ impl Ppo {
                 gaussian_kl(&old_means, &old_std, &means, &std)
             });
             tracing::debug!(kl, learning_rate = self.learning_rate, "minibatch kl before its step");
-            self.learning_rate =
-                adapt_learning_rate(self.learning_rate, kl, config.desired_kl, config.learning_rate_bounds);
+            if config.kl_measure == KlMeasure::Collection {
+                self.learning_rate =
+                    adapt_learning_rate(self.learning_rate, kl, config.desired_kl, config.learning_rate_bounds);
+            }
             stats.kl += kl;
         }
         let ratio = (&log_probs - &old_log_probs).exp();
@@ -333,6 +373,7 @@ impl Ppo {
         let clipped = tch::no_grad(|| (&ratio - 1.0).abs().gt(config.clip).to_kind(Kind::Float).mean(Kind::Float));
         stats.clip_fraction += clipped.double_value(&[]);
         stats.entropy += entropy_mean.double_value(&[]);
+        (means.detach(), std.detach().copy())
     }
 
     fn estimator_step(
@@ -414,6 +455,33 @@ mod tests {
     }
 
     const RSL_RL: [f64; 2] = [1e-5, 1e-2];
+
+    /// Runs one update of `minibatches` x 1 epoch on a random nominal batch and returns the final rate.
+    fn update_with_step_kl(desired_kl: f64) -> (f64, UpdateStats) {
+        use rand::SeedableRng;
+        let config = thermoloco_core::TrainConfig::default();
+        let sizes = crate::bench::sizes(&config);
+        let networks = NominalNetworks::new(sizes.clone(), 1.0, Device::Cpu);
+        let ppo_config =
+            PpoConfig { epochs: 1, minibatches: 3, desired_kl, kl_measure: KlMeasure::Step, ..PpoConfig::default() };
+        let mut ppo = Ppo::new(ppo_config, config.him.clone(), &networks);
+        let batch = crate::bench::synthetic_batch(96, &sizes);
+        let columns = EstimatorColumns { privileged_frame: (3, sizes.policy.frame_size as i64), velocity: 45 };
+        let stats = ppo.update(&networks, &batch, columns, &mut ChaCha8Rng::seed_from_u64(0));
+        (ppo.learning_rate, stats)
+    }
+
+    #[test]
+    fn the_step_kl_sets_the_rate_after_each_minibatch() {
+        // Every real step moves the policy (KL > 2e-12): three minibatches divide 1e-3 by 1.5 three times.
+        let (rate, stats) = update_with_step_kl(1e-12);
+        assert!((rate - 1e-3 / 1.5f64.powi(3)).abs() < 1e-12, "{rate}");
+        let step_kl = stats.step_kl.expect("measured");
+        assert!(step_kl > 0.0 && step_kl.is_finite(), "{step_kl}");
+        // No step moves it by a KL of 500: the rate grows 1.5x per minibatch.
+        let (rate, _) = update_with_step_kl(1e3);
+        assert!((rate - 1e-3 * 1.5f64.powi(3)).abs() < 1e-12, "{rate}");
+    }
 
     #[test]
     fn adaptive_learning_rate_by_hand() {

@@ -13,7 +13,9 @@ use crate::error::{invalid, CoreError, Result};
 
 mod sections;
 
-pub use sections::{BudgetConfig, CurriculumConfig, HimConfig, NetworkConfig, PpoConfig, RemoteConfig, ResidualConfig};
+pub use sections::{
+    BudgetConfig, CurriculumConfig, HimConfig, KlMeasure, NetworkConfig, PpoConfig, RemoteConfig, ResidualConfig,
+};
 
 /// Memory a run needs besides the networks (`thermoloco config check`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

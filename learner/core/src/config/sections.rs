@@ -89,6 +89,8 @@ pub struct PpoConfig {
     pub desired_kl: f64,
     /// Floor and ceiling of the adaptive schedule ([1e-5, 1e-2], rsl_rl's).
     pub learning_rate_bounds: [f64; 2],
+    /// Which KL the adaptive schedule reads (`collection`, rsl_rl's).
+    pub kl_measure: KlMeasure,
     /// Discount (0.99).
     pub gamma: f32,
     /// GAE lambda (0.95).
@@ -117,6 +119,7 @@ impl Default for PpoConfig {
             adaptive_learning_rate: true,
             desired_kl: 0.01,
             learning_rate_bounds: [1e-5, 1e-2],
+            kl_measure: KlMeasure::Collection,
             gamma: 0.99,
             lambda: 0.95,
             clip: 0.2,
@@ -127,6 +130,18 @@ impl Default for PpoConfig {
             clipped_value_loss: true,
         }
     }
+}
+
+/// The KL the adaptive learning rate is set from, per minibatch.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum KlMeasure {
+    /// rsl_rl's: the current policy against the collecting one, before the minibatch's step.
+    #[default]
+    Collection,
+    /// The policy before against after the minibatch's PPO and estimator steps, on that minibatch;
+    /// the rate it sets applies from the next step.
+    Step,
 }
 
 /// HIM estimator hyper-parameters (HIMLoco's; each field's doc gives its value).

@@ -33,11 +33,13 @@ pub struct PpoBenchRow {
     pub fraction_of_sgemm_peak: f64,
 }
 
-fn sizes(config: &TrainConfig) -> NetworkSizes {
+/// The nominal networks' sizes under `config`.
+pub(crate) fn sizes(config: &TrainConfig) -> NetworkSizes {
     crate::runner::network_sizes(config, &ObservationLayout::new(Stage::Nominal))
 }
 
-fn synthetic_batch(size: i64, sizes: &NetworkSizes) -> Batch {
+/// A random batch of `size` samples in the nominal layout.
+pub(crate) fn synthetic_batch(size: i64, sizes: &NetworkSizes) -> Batch {
     let options = (Kind::Float, Device::Cpu);
     let history = sizes.policy.history_size as i64;
     let critic = sizes.critic_input as i64;
