@@ -1,4 +1,4 @@
-//! `thermoloco export --format onnx` of the shipped policies, run with onnxruntime (installed into
+//! `thermoloco export --format onnx` of the shipped policies and of a residual checkpoint, run with onnxruntime (installed into
 //! target/py-venv by `make python-client`) against the pure-Rust forward pass's actions on seeded
 //! random and on recorded histories, within 1e-5.
 
@@ -13,17 +13,26 @@ folder = sys.argv[1]
 session = ort.InferenceSession(folder + "/policy.onnx")
 check = json.load(open(folder + "/check.json"))
 meta = json.load(open(folder + "/policy.json"))
-history = np.array(check["history"], dtype=np.float32)
-assert session.get_inputs()[0].name == "history" and session.get_inputs()[0].shape[1] == meta["inputs"]["history"]["shape"][1]
-actions = session.run(["actions"], {"history": history})[0]
+feeds = {"history": np.array(check["history"], dtype=np.float32)}
+if "residual_observation" in check:
+    feeds["residual_observation"] = np.array(check["residual_observation"], dtype=np.float32)
+for given in session.get_inputs():
+    assert given.shape[1] == meta["inputs"][given.name]["shape"][1], given
+assert sorted(feeds) == sorted(given.name for given in session.get_inputs())
+actions = session.run(["actions"], feeds)[0]
 expected = np.array(check["actions"], dtype=np.float32)
 print(json.dumps({"rows": int(actions.shape[0]), "max_error": float(np.abs(actions - expected).max()),
-                  "largest_action": float(np.abs(expected).max()), "joints": len(meta["joint_names"])}))
+                  "largest_action": float(np.abs(expected).max()), "joints": len(meta["joint_names"]),
+                  "inputs": sorted(feeds)}))
 "#;
+
+/// A residual checkpoint the repository ships (the capped run B of RESULTS.md, section 4).
+const RESIDUAL: &str = "learner/checkpoints/residual-per-robot-lr1e-3/iter_0000300";
 
 #[test]
 fn exported_onnx_policies_act_as_the_rust_forward_pass() {
-    for policy in ["default", "nlp"] {
+    let residual = thermoloco_tests::workspace().join(RESIDUAL).display().to_string();
+    for policy in ["default", "nlp", residual.as_str()] {
         let out = export_onnx(policy, "export");
         let run = Command::new(python()).args(["-c", RUN]).arg(&out).output().unwrap();
         assert!(run.status.success(), "{policy}: {}", String::from_utf8_lossy(&run.stderr));
@@ -32,6 +41,10 @@ fn exported_onnx_policies_act_as_the_rust_forward_pass() {
         // same graph, not a near miss.
         assert_eq!(report["rows"], 16, "{policy}: {report}");
         assert_eq!(report["joints"], 12, "{policy}: {report}");
+        // The residual graph reads eq. 5's observation beside the history; its actions are
+        // clip(nominal) + clip(residual), computed by the Rust side from both forward passes.
+        let inputs = if policy == residual { 2 } else { 1 };
+        assert_eq!(report["inputs"].as_array().unwrap().len(), inputs, "{policy}: {report}");
         assert!(report["largest_action"].as_f64().unwrap() > 0.1, "{policy}: {report}");
         assert!(report["max_error"].as_f64().unwrap() < 1e-5, "{policy}: {report}");
         let _ = std::fs::remove_dir_all(&out);

@@ -44,7 +44,8 @@ pub fn wait_for_port(port: u16, timeout: std::time::Duration) {
 /// Exports the shipped or checkpointed `policy` with `thermoloco export --format onnx` into a fresh
 /// temporary folder named after `suite`, and returns the folder.
 pub fn export_onnx(policy: &str, suite: &str) -> PathBuf {
-    let out = std::env::temp_dir().join(format!("thermoloco-{suite}-{policy}-{}", std::process::id()));
+    let name: String = policy.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect();
+    let out = std::env::temp_dir().join(format!("thermoloco-{suite}-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let exported = std::process::Command::new(binary("thermoloco"))
         .args(["export", "--policy", policy, "--format", "onnx", "--out"])

@@ -146,34 +146,36 @@ fn value_info(name: &str, width: usize) -> ValueInfoProto {
     }
 }
 
-/// The ONNX model of a nominal or MTP policy of `shape` from its unprefixed acting `tensors`.
-pub fn nominal_model(shape: &thermoloco_actor::PolicyShape, tensors: &NamedTensors) -> anyhow::Result<Vec<u8>> {
-    if tensors.keys().any(|name| name.starts_with("residual")) {
-        bail!("only nominal and MTP policies export to ONNX yet (a residual policy does not)");
-    }
-    let mut graph = Graph::default();
+/// A nominal policy's graph on the input `history`: the name of its means [N, 12] and, with the
+/// estimator, of its velocity estimate [N, 3] and unit latent [N, 16].
+fn nominal_graph(
+    graph: &mut Graph,
+    shape: &thermoloco_actor::PolicyShape,
+    tensors: &NamedTensors,
+) -> anyhow::Result<(String, Option<(String, String)>)> {
     let frame = graph.columns("history", 0, shape.frame_size, "frame");
-    let mut outputs = vec![value_info("actions", NUM_JOINTS)];
-    let actor_input = if shape.estimator {
-        let raw = graph.mlp(tensors, "encoder", &shape.encoder_sizes(), "history")?;
-        let velocity = graph.columns(&raw, 0, ESTIMATE_SIZE, "velocity_estimate");
-        let latent = graph.columns(&raw, ESTIMATE_SIZE, ESTIMATE_SIZE + LATENT_SIZE, "latent_raw");
-        let norm = graph.node(
-            "ReduceL2",
-            &[&latent],
-            "latent_norm",
-            vec![ints_attribute("axes", &[1]), int_attribute("keepdims", 1)],
-        );
-        let epsilon = graph.floats("epsilon", &[1], &[1e-12]);
-        let floor = graph.node("Max", &[&norm, &epsilon], "latent_norm_floor", vec![]);
-        let unit = graph.node("Div", &[&latent, &floor], "latent", vec![]);
-        outputs.push(value_info("velocity_estimate", ESTIMATE_SIZE));
-        graph.node("Concat", &[&frame, &velocity, &unit], "actor_input", vec![int_attribute("axis", 1)])
-    } else {
-        frame
-    };
+    if !shape.estimator {
+        return Ok((graph.mlp(tensors, "actor", &shape.actor_sizes(), &frame)?, None));
+    }
+    let raw = graph.mlp(tensors, "encoder", &shape.encoder_sizes(), "history")?;
+    let velocity = graph.columns(&raw, 0, ESTIMATE_SIZE, "velocity_estimate");
+    let latent = graph.columns(&raw, ESTIMATE_SIZE, ESTIMATE_SIZE + LATENT_SIZE, "latent_raw");
+    let norm = graph.node(
+        "ReduceL2",
+        &[&latent],
+        "latent_norm",
+        vec![ints_attribute("axes", &[1]), int_attribute("keepdims", 1)],
+    );
+    let epsilon = graph.floats("epsilon", &[1], &[1e-12]);
+    let floor = graph.node("Max", &[&norm, &epsilon], "latent_norm_floor", vec![]);
+    let unit = graph.node("Div", &[&latent, &floor], "latent", vec![]);
+    let actor_input = graph.node("Concat", &[&frame, &velocity, &unit], "actor_input", vec![int_attribute("axis", 1)]);
     let mean = graph.mlp(tensors, "actor", &shape.actor_sizes(), &actor_input)?;
-    graph.node("Identity", &[&mean], "actions", vec![]);
+    Ok((mean, Some((velocity, unit))))
+}
+
+/// The serialised model of `graph` with these inputs and outputs.
+fn model_bytes(graph: Graph, inputs: Vec<ValueInfoProto>, outputs: Vec<ValueInfoProto>) -> Vec<u8> {
     let model = ModelProto {
         ir_version: Some(8),
         opset_import: vec![OperatorSetIdProto { domain: Some(String::new()), version: Some(OPSET) }],
@@ -183,28 +185,80 @@ pub fn nominal_model(shape: &thermoloco_actor::PolicyShape, tensors: &NamedTenso
             name: Some("thermoloco_policy".to_string()),
             node: graph.nodes,
             initializer: graph.initializers,
-            input: vec![value_info("history", shape.history_size)],
+            input: inputs,
             output: outputs,
             ..Default::default()
         }),
         ..Default::default()
     };
-    Ok(model.encode_to_vec())
+    model.encode_to_vec()
+}
+
+/// The ONNX model of a nominal or MTP policy of `shape` from its unprefixed acting `tensors`.
+pub fn nominal_model(shape: &thermoloco_actor::PolicyShape, tensors: &NamedTensors) -> anyhow::Result<Vec<u8>> {
+    if tensors.keys().any(|name| name.starts_with("residual")) {
+        bail!("a residual policy exports with `residual_model`");
+    }
+    let mut graph = Graph::default();
+    let (mean, estimates) = nominal_graph(&mut graph, shape, tensors)?;
+    graph.node("Identity", &[&mean], "actions", vec![]);
+    let mut outputs = vec![value_info("actions", NUM_JOINTS)];
+    if estimates.is_some() {
+        outputs.push(value_info("velocity_estimate", ESTIMATE_SIZE));
+    }
+    Ok(model_bytes(graph, vec![value_info("history", shape.history_size)], outputs))
+}
+
+/// The sizes and clip of a residual policy's graph.
+pub struct ResidualShape {
+    /// The frozen nominal's shape (it has the HIM encoder).
+    pub frozen: thermoloco_actor::PolicyShape,
+    /// Residual MLP layer sizes, eq. 5's observation (73) to 12.
+    pub residual_sizes: Vec<usize>,
+    /// Offset of the latent block in eq. 5's observation (45).
+    pub latent_offset: usize,
+    /// Each action's clip before the two are added (`control.clip_actions`).
+    pub clip_actions: f32,
+}
+
+/// The deployable residual policy as one ONNX graph: the frozen nominal on `history` and the
+/// residual on `residual_observation` [N, 73] whose latent block the graph fills with the frozen
+/// encoder's latent (the input's values there are ignored). Outputs: `actions` = clip(nominal) +
+/// clip(residual) (the joint target is `default_joint_angles + action_scale * actions`, as the envs
+/// apply them), `nominal_actions`, `residual_actions` (raw) and `velocity_estimate`. `tensors`:
+/// the frozen nominal's acting tensors and the residual's, unprefixed.
+pub fn residual_model(shape: &ResidualShape, tensors: &NamedTensors) -> anyhow::Result<Vec<u8>> {
+    let mut graph = Graph::default();
+    let (nominal, estimates) = nominal_graph(&mut graph, &shape.frozen, tensors)?;
+    let Some((_, latent)) = estimates else { bail!("a residual's frozen nominal has the HIM encoder") };
+    let observation_size = shape.residual_sizes[0];
+    let (offset, end) = (shape.latent_offset, shape.latent_offset + LATENT_SIZE);
+    let before = graph.columns("residual_observation", 0, offset, "observation_before_latent");
+    let after = graph.columns("residual_observation", end, observation_size, "observation_after_latent");
+    let input = graph.node("Concat", &[&before, &latent, &after], "residual_input", vec![int_attribute("axis", 1)]);
+    let residual = graph.mlp(tensors, "residual", &shape.residual_sizes, &input)?;
+    let low = graph.floats("clip_low", &[], &[-shape.clip_actions]);
+    let high = graph.floats("clip_high", &[], &[shape.clip_actions]);
+    let nominal_clipped = graph.node("Clip", &[&nominal, &low, &high], "nominal_clipped", vec![]);
+    let residual_clipped = graph.node("Clip", &[&residual, &low, &high], "residual_clipped", vec![]);
+    graph.node("Add", &[&nominal_clipped, &residual_clipped], "actions", vec![]);
+    graph.node("Identity", &[&nominal], "nominal_actions", vec![]);
+    graph.node("Identity", &[&residual], "residual_actions", vec![]);
+    let inputs =
+        vec![value_info("history", shape.frozen.history_size), value_info("residual_observation", observation_size)];
+    let outputs = ["actions", "nominal_actions", "residual_actions"]
+        .into_iter()
+        .map(|name| value_info(name, NUM_JOINTS))
+        .chain(std::iter::once(value_info("velocity_estimate", ESTIMATE_SIZE)))
+        .collect();
+    Ok(model_bytes(graph, inputs, outputs))
 }
 
 /// What a deploy script needs beside the model (`policy.json`).
 pub fn metadata(trained: &thermoloco_core::TrainConfig, shape: &thermoloco_actor::PolicyShape) -> serde_json::Value {
     let robot = thermoloco_envs::RobotDescription::a1();
     let layout = trained.env.layout();
-    let blocks: Vec<serde_json::Value> = layout
-        .frame
-        .iter()
-        .scan(0usize, |offset, block| {
-            let entry = serde_json::json!({"name": block.name, "offset": *offset, "size": block.size});
-            *offset += block.size;
-            Some(entry)
-        })
-        .collect();
+    let blocks = block_offsets(&layout.frame);
     let observations = &trained.env.observations;
     serde_json::json!({
         "format": "thermoloco-policy-1",
@@ -231,16 +285,48 @@ pub fn metadata(trained: &thermoloco_core::TrainConfig, shape: &thermoloco_actor
     })
 }
 
-/// Writes `policy.onnx` and `policy.json` of the checkpoint `source` into `out`.
+/// Writes `policy.onnx` and `policy.json` of the checkpoint `source` (any stage) into `out`.
 pub fn export(source: &thermoloco_core::checkpoint::Checkpoint, out: &std::path::Path) -> anyhow::Result<()> {
+    use thermoloco_actor::acting::{acting_tensors, with_prefix, FROZEN_PREFIX, NET_PREFIX};
     let trained = &source.meta.config;
     let layout = trained.env.layout();
-    let shape = thermoloco_core::trained::policy_shape(trained, &layout, layout.actor_block("v_hat").is_some());
-    let tensors = thermoloco_actor::acting::with_prefix(&source.tensors, thermoloco_actor::acting::NET_PREFIX);
-    let model = nominal_model(&shape, &tensors)?;
+    let residual = trained.env.stage == thermoloco_envs::Stage::Residual;
+    let shape =
+        thermoloco_core::trained::policy_shape(trained, &layout, residual || layout.actor_block("v_hat").is_some());
+    let model = if residual {
+        // The frozen nominal's acting tensors and the residual's, in one unprefixed map.
+        let mut tensors: NamedTensors = with_prefix(&source.tensors, FROZEN_PREFIX)
+            .into_iter()
+            .filter(|(name, _)| thermoloco_actor::acting::is_acting_variable(name))
+            .collect();
+        tensors.extend(
+            with_prefix(&source.tensors, NET_PREFIX).into_iter().filter(|(name, _)| name.starts_with("residual")),
+        );
+        let (latent_offset, _) = layout.actor_block("latent").context("the residual layout has a latent block")?;
+        let mut residual_sizes = vec![layout.actor_size];
+        residual_sizes.extend(&trained.residual.actor_hidden);
+        residual_sizes.push(NUM_JOINTS);
+        let residual_shape = ResidualShape {
+            frozen: shape.clone(),
+            residual_sizes,
+            latent_offset,
+            clip_actions: trained.env.control.clip_actions,
+        };
+        residual_model(&residual_shape, &tensors)?
+    } else {
+        nominal_model(&shape, &acting_tensors(&source.tensors))?
+    };
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     std::fs::write(out.join("policy.onnx"), model).context("cannot write policy.onnx")?;
     let mut meta = metadata(trained, &shape);
+    if residual {
+        meta["inputs"]["residual_observation"] = residual_input(&layout);
+        meta["outputs"]["actions"]["meaning"] =
+            "clip(nominal) + clip(residual); joint target = default_joint_angles + action_scale * actions".into();
+        meta["outputs"]["nominal_actions"] =
+            serde_json::json!({"shape": ["N", NUM_JOINTS], "meaning": "the frozen nominal's raw means"});
+        meta["outputs"]["residual_actions"] = serde_json::json!({"shape": ["N", NUM_JOINTS], "meaning": "the residual's raw means (eq. 5's last_residual_action next step)"});
+    }
     meta["iteration"] = source.meta.iteration.into();
     meta["samples"] = source.meta.samples.into();
     meta["weights_sha256"] = source.meta.weights_sha256.clone().into();
@@ -248,8 +334,28 @@ pub fn export(source: &thermoloco_core::checkpoint::Checkpoint, out: &std::path:
     Ok(())
 }
 
-/// Histories and the pure-Rust forward pass's actions for them, the check an exported model must
-/// reproduce (`check.json`: `{"history": [[...]], "actions": [[...]]}`): `count` seeded random
+/// Offset and size of each block of `blocks`, as the metadata lists them.
+fn block_offsets(blocks: &[thermoloco_envs::layout::Block]) -> Vec<serde_json::Value> {
+    blocks
+        .iter()
+        .scan(0usize, |offset, block| {
+            let entry = serde_json::json!({"name": block.name, "offset": *offset, "size": block.size});
+            *offset += block.size;
+            Some(entry)
+        })
+        .collect()
+}
+
+/// The metadata of a residual policy's second input (eq. 5's observation).
+fn residual_input(layout: &thermoloco_envs::ObservationLayout) -> serde_json::Value {
+    serde_json::json!({"shape": ["N", layout.actor_size], "blocks": block_offsets(&layout.actor),
+        "latent": "filled by the graph from the frozen encoder (the input's values there are ignored)",
+        "temperatures": "motor temperatures, C, as (T - temperature_offset) / temperature_scale"})
+}
+
+/// Inputs and the pure-Rust forward pass's actions for them, the check an exported model must
+/// reproduce (`check.json`: `{"history": [[...]], "actions": [[...]]}`, and `residual_observation`
+/// for a residual policy, whose `actions` are clip(nominal) + clip(residual)): `count` seeded random
 /// ones, then `count` recorded from the policy walking on flat ground in the envs it was trained
 /// with (noise off), one every 10 steps.
 pub fn check_examples(
@@ -259,9 +365,12 @@ pub fn check_examples(
     use rand::{Rng, SeedableRng};
     let (policy, _) = thermoloco_core::trained_of(source)?;
     let trained = &source.meta.config;
-    let history = trained.env.layout().history_size;
+    let layout = trained.env.layout();
+    let (history, residual) = (layout.history_size, trained.env.stage == thermoloco_envs::Stage::Residual);
+    let width = if residual { layout.actor_size } else { 0 };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let mut histories: Vec<f32> = (0..count * history).map(|_| rng.random_range(-1.5f32..1.5)).collect();
+    let mut observations: Vec<f32> = (0..count * width).map(|_| rng.random_range(-1.5f32..1.5)).collect();
     let mut env = thermoloco_envs::EnvConfig {
         num_envs: 1,
         terrain: thermoloco_envs::terrain::TerrainConfig::flat(),
@@ -276,14 +385,28 @@ pub fn check_examples(
         let acted = policy.act(&buffers.histories, &buffers.residual, 1);
         if step % 10 == 0 {
             histories.extend_from_slice(&buffers.histories);
+            observations.extend_from_slice(&buffers.residual);
         }
-        envs.step(&acted.mean, None)?;
+        match &acted.nominal {
+            Some(nominal) => envs.step(nominal, Some(&acted.mean))?,
+            None => envs.step(&acted.mean, None)?,
+        };
     }
     let count = histories.len() / history;
-    let acted = policy.act(&histories, &[], count);
+    let acted = policy.act(&histories, &observations, count);
+    let clip = trained.env.control.clip_actions;
+    let actions: Vec<f32> = match &acted.nominal {
+        Some(nominal) => {
+            nominal.iter().zip(&acted.mean).map(|(a, b)| a.clamp(-clip, clip) + b.clamp(-clip, clip)).collect()
+        }
+        None => acted.mean.clone(),
+    };
     let rows = |values: &[f32], width: usize| -> Vec<Vec<f32>> { values.chunks(width).map(<[f32]>::to_vec).collect() };
     let mut check = BTreeMap::new();
     check.insert("history", rows(&histories, history));
-    check.insert("actions", rows(&acted.mean, NUM_JOINTS));
+    check.insert("actions", rows(&actions, NUM_JOINTS));
+    if residual {
+        check.insert("residual_observation", rows(&observations, width));
+    }
     Ok(serde_json::to_value(check)?)
 }
