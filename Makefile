@@ -54,10 +54,12 @@ test-slow: setup python-client kubectl
 	$(CARGO) test --release -p thermoloco-eval --features replay --lib replay
 	$(CARGO) test --release -p thermoloco-tests -- --test-threads=1
 
-## The cluster suite: images from host binaries (base image made locally once), a learner and 2 actor
-## containers; kill an actor, restart the learner, check training goes on and resumes.
+## The cluster suites: images from host binaries (base image made locally once), a learner and 2 actor
+## containers; kill an actor, restart the learner, check training goes on and resumes; with
+## docker-compose, then the same file with `docker stack deploy` on a one-node Docker Swarm.
 test-cluster: setup
 	bash deploy/test-cluster.sh
+	bash deploy/test-swarm.sh
 
 ## kubectl renders the Kubernetes manifests in the manifest test; where the machine has none,
 ## Debian's kubernetes-client provides it.

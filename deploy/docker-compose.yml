@@ -4,6 +4,14 @@
 # Images: `bash deploy/build-images.sh`. Token: put a shared secret in deploy/token.txt.
 # The training config is deploy/config/train.toml (or THERMOLOCO_CONFIG_DIR/train.toml); checkpoints live in the `checkpoints` volume, so a
 # restarted learner resumes from its last one and the actors reconnect by themselves.
+#
+# The same file deploys on a Docker Swarm across hosts: `docker stack deploy -c docker-compose.yml
+# thermoloco` (docker-compose ignores the `deploy` keys; the swarm ignores `restart` and
+# `depends_on`). Label the node that keeps the checkpoints volume
+# (`docker node update --label-add thermoloco.checkpoints=true NODE`): the learner and the
+# evaluator run there. Without a registry, move the images to the other nodes with
+# `docker save thermoloco-actor:dev | ssh NODE docker load`. `deploy/test-swarm.sh` runs it on a
+# one-node swarm.
 version: "3.7"
 
 services:
@@ -32,6 +40,16 @@ services:
     secrets:
       - thermoloco_token
     restart: unless-stopped
+    deploy:
+      replicas: 1
+      # The actors find the one learner by DNS: a virtual IP needs the kernel's ip_vs, which some
+      # hosts (this project's CI machine among them) lack.
+      endpoint_mode: dnsrr
+      restart_policy:
+        condition: any
+      placement:
+        constraints:
+          - node.labels.thermoloco.checkpoints == true
 
   actor:
     image: thermoloco-actor:${THERMOLOCO_IMAGE_TAG:-dev}
@@ -49,6 +67,10 @@ services:
     depends_on:
       - learner
     restart: unless-stopped
+    deploy:
+      replicas: 2
+      restart_policy:
+        condition: any
 
   evaluator:
     image: thermoloco-evaluator:${THERMOLOCO_IMAGE_TAG:-dev}
@@ -74,6 +96,14 @@ services:
     secrets:
       - thermoloco_token
     restart: unless-stopped
+    deploy:
+      replicas: 1
+      restart_policy:
+        condition: any
+      # Beside the learner: it reads the learner's checkpoints volume.
+      placement:
+        constraints:
+          - node.labels.thermoloco.checkpoints == true
 
 secrets:
   thermoloco_token:
