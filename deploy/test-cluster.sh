@@ -17,16 +17,7 @@ compose up -d --scale actor=2
 
 iterations() { compose exec -T learner sh -c 'cat /data/run/metrics.jsonl 2>/dev/null | wc -l' | tr -d '\r '; }
 actors_of_last() { compose exec -T learner sh -c 'tail -n 1 /data/run/metrics.jsonl' | sed -n 's/.*"actors":\([0-9]*\).*/\1/p'; }
-wait_until() { # description, seconds, condition...
-    local what=$1 limit=$2; shift 2
-    for _ in $(seq 1 $((limit * 2))); do
-        if "$@"; then return 0; fi
-        sleep 0.5
-    done
-    echo "FAILED: $what"; compose logs --tail 50; exit 1
-}
-at_least() { [ "$(iterations)" -ge "$1" ]; }
-both_actors() { [ "$(actors_of_last)" = "2" ]; }
+show_failure() { compose logs --tail 50; }
 
 wait_until "3 iterations" 180 at_least 3
 echo "ok: 3 iterations"

@@ -42,19 +42,10 @@ learner_exec() {
 }
 iterations() { learner_exec 'cat /data/run/metrics.jsonl 2>/dev/null | wc -l' 2>/dev/null | tr -d '\r ' || echo 0; }
 actors_of_last() { learner_exec 'tail -n 1 /data/run/metrics.jsonl' 2>/dev/null | sed -n 's/.*"actors":\([0-9]*\).*/\1/p'; }
-wait_until() { # description, seconds, condition...
-    local what=$1 limit=$2; shift 2
-    for _ in $(seq 1 $((limit * 2))); do
-        if "$@"; then return 0; fi
-        sleep 0.5
-    done
-    echo "FAILED: $what"
+show_failure() {
     docker stack ps --no-trunc "$stack" || true
     docker service logs --tail 50 "${stack}_learner" 2>&1 || true
-    exit 1
 }
-at_least() { [ "$(iterations)" -ge "$1" ]; }
-both_actors() { [ "$(actors_of_last)" = "2" ]; }
 
 wait_until "3 iterations" 240 at_least 3
 echo "ok (swarm): 3 iterations with 2 actor replicas"
