@@ -11,6 +11,7 @@ mod cli_eval;
 mod cli_eval_args;
 mod cli_train;
 mod export_onnx;
+mod export_torchscript;
 mod progress;
 mod report;
 
@@ -25,6 +26,8 @@ enum ExportFormat {
     /// policy.onnx (opset 17) + policy.json (deploy metadata) + check.json (inputs and the Rust
     /// forward pass's outputs to check a runtime against).
     Onnx,
+    /// policy.pt (TorchScript, for `torch.jit.load`; nominal and MTP policies) + policy.json + check.json.
+    Torchscript,
 }
 
 #[derive(Parser, Debug)]
@@ -389,8 +392,11 @@ fn main() -> anyhow::Result<()> {
                 ExportFormat::Safetensors => {
                     thermoloco_core::checkpoint::export_policy(&source, &out)?;
                 }
-                ExportFormat::Onnx => {
-                    export_onnx::export(&source, &out)?;
+                ExportFormat::Onnx | ExportFormat::Torchscript => {
+                    match format {
+                        ExportFormat::Onnx => export_onnx::export(&source, &out)?,
+                        _ => export_torchscript::export(&source, &out)?,
+                    }
                     let check = export_onnx::check_examples(&source, 8)?;
                     std::fs::write(out.join("check.json"), serde_json::to_vec(&check)?)?;
                 }
