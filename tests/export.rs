@@ -1,6 +1,7 @@
 //! `thermoloco export --format onnx` of the shipped policies and of a residual checkpoint, run with onnxruntime (installed into
 //! target/py-venv by `make python-client`) against the pure-Rust forward pass's actions on seeded
-//! random and on recorded histories, within 1e-5.
+//! random and on recorded histories, within 1e-5; and the thermal model's Python port
+//! (deploy/mujoco/thermal.py) against the Rust model's reference run in check.json.
 
 use std::process::Command;
 
@@ -21,7 +22,19 @@ for given in session.get_inputs():
 assert sorted(feeds) == sorted(given.name for given in session.get_inputs())
 actions = session.run(["actions"], feeds)[0]
 expected = np.array(check["actions"], dtype=np.float32)
+sys.path.insert(0, sys.argv[2])
+from thermal import ThermalModel
+reference = check["thermal"]
+model = ThermalModel(meta["thermal"])
+temperatures = model.initial(reference["motors_c"], reference["ambient_c"])
+thermal_error = 0.0
+for interval, after in zip(reference["intervals"], reference["temperatures"]):
+    heat = model.heat_inputs(np.array(interval["torque_rms"]), np.array(interval["joint_speed"]), temperatures)
+    temperatures = model.step(temperatures, heat, interval["body_speed"])
+    thermal_error = max(thermal_error, float(np.abs(temperatures - np.array(after)).max()))
 print(json.dumps({"rows": int(actions.shape[0]), "max_error": float(np.abs(actions - expected).max()),
+                  "thermal_error": thermal_error, "thermal_intervals": len(reference["intervals"]),
+                  "thermal_rise": float(temperatures[:12].max() - reference["motors_c"]),
                   "largest_action": float(np.abs(expected).max()), "joints": len(meta["joint_names"]),
                   "inputs": sorted(feeds)}))
 "#;
@@ -34,7 +47,8 @@ fn exported_onnx_policies_act_as_the_rust_forward_pass() {
     let residual = thermoloco_tests::workspace().join(RESIDUAL).display().to_string();
     for policy in ["default", "nlp", residual.as_str()] {
         let out = export_onnx(policy, "export");
-        let run = Command::new(python()).args(["-c", RUN]).arg(&out).output().unwrap();
+        let port = thermoloco_tests::workspace().join("deploy/mujoco");
+        let run = Command::new(python()).args(["-c", RUN]).arg(&out).arg(&port).output().unwrap();
         assert!(run.status.success(), "{policy}: {}", String::from_utf8_lossy(&run.stderr));
         let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
         // 8 random and 8 recorded histories; actions of order 1, so an error below 1e-5 is the
@@ -47,6 +61,11 @@ fn exported_onnx_policies_act_as_the_rust_forward_pass() {
         assert_eq!(report["inputs"].as_array().unwrap().len(), inputs, "{policy}: {report}");
         assert!(report["largest_action"].as_f64().unwrap() > 0.1, "{policy}: {report}");
         assert!(report["max_error"].as_f64().unwrap() < 1e-5, "{policy}: {report}");
+        // The Python port of the thermal model (deploy/mujoco/thermal.py) against the Rust model
+        // on 5 s of seeded load: the same temperatures to rounding, and the load heats the motors.
+        assert_eq!(report["thermal_intervals"], 250, "{policy}: {report}");
+        assert!(report["thermal_error"].as_f64().unwrap() < 1e-9, "{policy}: {report}");
+        assert!(report["thermal_rise"].as_f64().unwrap() > 0.1, "{policy}: {report}");
         let _ = std::fs::remove_dir_all(&out);
     }
 }

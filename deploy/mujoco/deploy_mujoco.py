@@ -3,10 +3,13 @@
 Driven by the exported model (policy.onnx) and its metadata (policy.json) alone, as a robot's
 deploy script is: the observation frame built as the envs build it (newest frame first in the
 history), the policy at 50 Hz, PD in torque at 200 Hz clipped at the torque limits, joints mapped
-by name. Reports the walking check's figures as one JSON line.
+by name. The motors heat by the project's thermal model (thermal.py, its parameters from
+policy.json), which feeds a residual policy's eq. 5 temperatures (or `--constant-temperature C`
+holds them). Reports the walking check's figures and the hottest motor as one JSON line.
 
     python deploy/mujoco/deploy_mujoco.py --policy DIR --speed 0.5 --duration 20
     python deploy/mujoco/deploy_mujoco.py --policy DIR --schedule "0:0.5,0,0;10:1.0,0,0"
+    python deploy/mujoco/deploy_mujoco.py --policy RESIDUAL_DIR --motor-c 50 --ambient-c 25
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ import numpy as np
 import onnxruntime as ort
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from thermal import MotorTemperatures, ThermalModel  # noqa: E402
 
 
 def quat_rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -49,7 +54,7 @@ def parse_schedule(text: str | None, speed: float) -> list[tuple[float, np.ndarr
 class Deployment:
     """The exported policy acting on a MuJoCo model of the robot."""
 
-    def __init__(self, folder: str, model_path: str):
+    def __init__(self, folder: str, model_path: str, motor_c: float, ambient_c: float, constant_c: float | None):
         self.meta = json.load(open(os.path.join(folder, "policy.json")))
         self.session = ort.InferenceSession(os.path.join(folder, "policy.onnx"))
         self.model = mujoco.MjModel.from_xml_path(model_path)
@@ -71,6 +76,24 @@ class Deployment:
             raise SystemExit(f"this script builds no {sorted(unknown)} block (a policy with temperatures or observed velocity)")
         self.history = None
         self.actions = np.zeros(len(names), dtype=np.float32)
+        self.residual = "residual_observation" in self.meta["inputs"]
+        self.last_residual = np.zeros(len(names), dtype=np.float32)
+        self.start_c, self.ambient_c, self.constant_c = motor_c, ambient_c, constant_c
+        self.thermal_model = ThermalModel(self.meta["thermal"])
+        self.thermal = MotorTemperatures(self.thermal_model, motor_c, ambient_c)
+
+    def temperatures(self) -> np.ndarray:
+        """Motor temperatures, C: the model's, or the constant the user gave."""
+        if self.constant_c is not None:
+            return np.full(len(self.default), self.constant_c, dtype=np.float32)
+        return self.thermal.motors()
+
+    def residual_observation(self, frame: np.ndarray) -> np.ndarray:
+        """Eq. 5's observation as the envs write it: the frame without its last action, the scaled
+        temperatures, the latent (filled by the graph) and the last residual action."""
+        scales, clip = self.meta["observation_scales"], self.meta["observation_clip"]
+        scaled = np.clip((self.temperatures() - scales["temperature_offset"]) / scales["temperature_scale"], -clip, clip)
+        return np.concatenate([frame[:33], scaled, np.zeros(16, dtype=np.float32), self.last_residual]).astype(np.float32)
 
     def reset(self, height: float):
         mujoco.mj_resetData(self.model, self.data)
@@ -80,6 +103,8 @@ class Deployment:
         mujoco.mj_forward(self.model, self.data)
         self.history = None
         self.actions[:] = 0.0
+        self.last_residual[:] = 0.0
+        self.thermal = MotorTemperatures(self.thermal_model, self.start_c, self.ambient_c)
 
     def frame(self, command: np.ndarray) -> np.ndarray:
         scales, clip = self.meta["observation_scales"], self.meta["observation_clip"]
@@ -102,10 +127,18 @@ class Deployment:
             self.history = np.tile(frame, self.frames)
         else:
             self.history = np.concatenate([frame, self.history[: -self.frame_size]])
-        actions = self.session.run(["actions"], {"history": self.history[None, :].astype(np.float32)})[0][0]
         clip = self.meta["clip_actions"]
-        self.actions = np.clip(actions, -clip, clip).astype(np.float32)
-        return self.default + self.meta["action_scale"] * self.actions
+        feeds = {"history": self.history[None, :].astype(np.float32)}
+        if not self.residual:
+            actions = self.session.run(["actions"], feeds)[0][0]
+            self.actions = np.clip(actions, -clip, clip).astype(np.float32)
+            return self.default + self.meta["action_scale"] * self.actions
+        feeds["residual_observation"] = self.residual_observation(frame)[None, :]
+        total, nominal, residual = self.session.run(["actions", "nominal_actions", "residual_actions"], feeds)
+        # The frame's last action is the nominal's; eq. 5's is the residual's (both clipped, as applied).
+        self.actions = np.clip(nominal[0], -clip, clip).astype(np.float32)
+        self.last_residual = np.clip(residual[0], -clip, clip).astype(np.float32)
+        return self.default + self.meta["action_scale"] * total[0]
 
     def pd_steps(self, targets: np.ndarray):
         kp, kd = self.meta["kp"], self.meta["kd"]
@@ -115,10 +148,12 @@ class Deployment:
             torques = np.clip(kp * (targets - q) - kd * dq, -self.limits, self.limits)
             self.data.ctrl[self.actuator_index] = torques
             mujoco.mj_step(self.model, self.data)
+            self.thermal.accumulate(torques, self.data.qvel[self.qvel_index])
+        self.thermal.advance(float(np.hypot(self.data.qvel[0], self.data.qvel[1])))
 
 
 def run(args) -> dict:
-    deployment = Deployment(args.policy, args.model)
+    deployment = Deployment(args.policy, args.model, args.motor_c, args.ambient_c, args.constant_temperature)
     schedule = parse_schedule(args.schedule, args.speed)
     policy_dt = deployment.meta["physics_dt"] * deployment.meta["decimation"]
     if abs(deployment.model.opt.timestep - deployment.meta["physics_dt"]) > 1e-9:
@@ -127,11 +162,14 @@ def run(args) -> dict:
     start_yaw = yaw_of(deployment.data.qpos[3:7])
     steps = int(round(args.duration / policy_dt))
     errors, forward, lateral, yaw_rates = [], [], [], []
-    fell_s = None
+    fell_s, first_overheat_s = None, None
+    max_c = deployment.meta["thermal"]["max_temperature_c"]
     for step in range(steps):
         time_s = step * policy_dt
         command = [entry[1] for entry in schedule if entry[0] <= time_s][-1]
         deployment.pd_steps(deployment.act(command))
+        if first_overheat_s is None and deployment.thermal.motors().max() > max_c:
+            first_overheat_s = (step + 1) * policy_dt
         quat = deployment.data.qpos[3:7]
         velocity = quat_rotate_inverse(quat, deployment.data.qvel[:3])
         gravity = quat_rotate_inverse(quat, np.array([0.0, 0.0, -1.0]))
@@ -155,6 +193,10 @@ def run(args) -> dict:
         "mean_yaw_rate": abs(mean(yaw_rates)),
         "heading_drift_deg": abs(math.degrees(turn)),
         "fell_s": fell_s,
+        "stage": deployment.meta["stage"],
+        "hottest_motor_c": float(deployment.thermal.motors().max()),
+        "hottest_motor": deployment.meta["joint_names"][int(np.argmax(deployment.thermal.motors()))],
+        "first_overheat_s": first_overheat_s,
     }
     report["passed"] = (fell_s is None and report["mean_speed_error"] < 0.1 and report["mean_yaw_rate"] < 0.05)
     return report
@@ -169,6 +211,9 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=20.0, help="seconds")
     parser.add_argument("--spawn-height", type=float, default=0.31, help="base height at the start, m (feet on the ground in the default pose)")
     parser.add_argument("--fall-height", type=float, default=0.15, help="a base below this has fallen, m")
+    parser.add_argument("--motor-c", type=float, default=30.0, help="every motor's start temperature, C")
+    parser.add_argument("--ambient-c", type=float, default=25.0, help="ambient temperature, C")
+    parser.add_argument("--constant-temperature", type=float, help="hold the residual's temperature inputs at this, C (no model)")
     args = parser.parse_args()
     print(json.dumps(run(args)))
     return 0

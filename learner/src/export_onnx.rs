@@ -282,6 +282,7 @@ pub fn metadata(trained: &thermoloco_core::TrainConfig, shape: &thermoloco_actor
             "temperature_offset": observations.temperature_offset, "temperature_scale": observations.temperature_scale},
         "observation_clip": observations.clip,
         "trained_with_joint_losses": trained.env.sim.joint_losses,
+        "thermal": crate::export_thermal::params_of(trained),
     })
 }
 
@@ -408,5 +409,7 @@ pub fn check_examples(
     if residual {
         check.insert("residual_observation", rows(&observations, width));
     }
-    Ok(serde_json::to_value(check)?)
+    let mut check = serde_json::to_value(check)?;
+    check["thermal"] = crate::export_thermal::reference_run(&crate::export_thermal::params_of(trained));
+    Ok(check)
 }

@@ -11,6 +11,7 @@ mod cli_eval;
 mod cli_eval_args;
 mod cli_train;
 mod export_onnx;
+mod export_thermal;
 mod export_torchscript;
 mod progress;
 mod report;
