@@ -59,5 +59,17 @@ fn a_training_run_writes_every_metric_as_a_tensorboard_scalar() {
         let value = value.as_f64().unwrap();
         assert!((value - expected).abs() <= 1e-6 * expected.abs().max(1.0), "{key}: {value} vs {expected}");
     }
+    // Every reward term of the episodes that ended in the last iteration (the smoke run's seeds
+    // end one there), as legged_gym's Episode/rew_* scalars.
+    let terms = last["reward_terms"].as_object().unwrap();
+    assert_eq!(terms.len(), 14, "{last}");
+    for (term, expected) in terms {
+        let key = format!("nominal/reward_terms/{term}");
+        let series = scalars[&key].as_array().unwrap_or_else(|| panic!("no tag {key}: {scalars}"));
+        let [step, value] = [&series.last().unwrap()[0], &series.last().unwrap()[1]];
+        assert_eq!(step.as_i64(), Some(2), "{key}");
+        let (value, expected) = (value.as_f64().unwrap(), expected.as_f64().unwrap());
+        assert!((value - expected).abs() <= 1e-6 * expected.abs().max(1.0), "{key}: {value} vs {expected}");
+    }
     let _ = std::fs::remove_dir_all(&run);
 }

@@ -42,6 +42,7 @@ fn stats(report: &EpisodeReport, env_ids: &[u32]) -> EpisodeStats {
         tracking_lin_vel_sum: report.tracking_lin_vel_sum,
         tracking_ang_vel_sum: report.tracking_ang_vel_sum,
         return_sum: report.return_sum,
+        reward_terms: report.reward_terms.to_vec(),
         reason: reason_name(report.reason).to_string(),
         terrain_level: report.terrain_level as u32,
         terrain_column: report.terrain_column as u32,

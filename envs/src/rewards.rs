@@ -130,23 +130,58 @@ pub struct StepQuantities<'a> {
     pub actions: [&'a [f32]; 3],
 }
 
-/// The weighted sum of Table I (R_nom) without the dt factor and without the termination term (added
-/// by the caller after the optional clipping at zero, as legged_gym does), and its two tracking terms.
-pub fn nominal_reward(weights: &crate::config::RewardConfig, step: &StepQuantities, dt: f32) -> (f32, f32, f32) {
+/// Number of Table I terms (the first entries of [`REWARD_TERMS`]).
+pub const NUM_NOMINAL_TERMS: usize = 10;
+/// Number of reward terms an episode report sums.
+pub const NUM_REWARD_TERMS: usize = 14;
+/// The reward terms an episode report sums, each weighted and times dt: Table I's in its order,
+/// legged_gym's extra terms together, R_th and R_reg (zero outside their stages), termination.
+pub const REWARD_TERMS: [&str; NUM_REWARD_TERMS] = [
+    "tracking_lin_vel",
+    "tracking_ang_vel",
+    "lin_vel_z",
+    "ang_vel_xy",
+    "orientation",
+    "dof_acc",
+    "base_height",
+    "foot_clearance",
+    "action_rate",
+    "smoothness",
+    "legged_gym_extra",
+    "thermal",
+    "residual_regularisation",
+    "termination",
+];
+
+/// Table I's terms of one step, each weighted, without the dt factor, in [`REWARD_TERMS`]' order.
+pub fn nominal_terms(
+    weights: &crate::config::RewardConfig,
+    step: &StepQuantities,
+    dt: f32,
+) -> [f32; NUM_NOMINAL_TERMS] {
     let sigma = weights.tracking_sigma;
-    let lin = weights.tracking_lin_vel
-        * tracking_lin_vel([step.commands[0], step.commands[1]], [step.lin_vel[0], step.lin_vel[1]], sigma);
-    let ang = weights.tracking_ang_vel * tracking_ang_vel(step.commands[2], step.ang_vel[2], sigma);
     let [action, last, before] = step.actions;
-    let penalties = weights.lin_vel_z * lin_vel_z(step.lin_vel[2])
-        + weights.ang_vel_xy * ang_vel_xy(step.ang_vel)
-        + weights.orientation * orientation(step.gravity)
-        + weights.dof_acc * dof_acc(step.dq, step.dq_last, dt)
-        + weights.base_height * base_height(step.base_z, step.mean_terrain_height, weights.base_height_target)
-        + weights.foot_clearance * foot_clearance(step.foot_z, step.foot_speed, weights.foot_clearance_target)
-        + weights.action_rate * action_rate(action, last)
-        + weights.smoothness * smoothness(action, last, before);
-    (lin + ang + penalties, lin, ang)
+    [
+        weights.tracking_lin_vel
+            * tracking_lin_vel([step.commands[0], step.commands[1]], [step.lin_vel[0], step.lin_vel[1]], sigma),
+        weights.tracking_ang_vel * tracking_ang_vel(step.commands[2], step.ang_vel[2], sigma),
+        weights.lin_vel_z * lin_vel_z(step.lin_vel[2]),
+        weights.ang_vel_xy * ang_vel_xy(step.ang_vel),
+        weights.orientation * orientation(step.gravity),
+        weights.dof_acc * dof_acc(step.dq, step.dq_last, dt),
+        weights.base_height * base_height(step.base_z, step.mean_terrain_height, weights.base_height_target),
+        weights.foot_clearance * foot_clearance(step.foot_z, step.foot_speed, weights.foot_clearance_target),
+        weights.action_rate * action_rate(action, last),
+        weights.smoothness * smoothness(action, last, before),
+    ]
+}
+
+/// The weighted sum of Table I (R_nom) without the dt factor and without the termination term (added
+/// by the caller after the optional clipping at zero, as legged_gym does), and its two tracking
+/// terms, from [`nominal_terms`]: (tracking + tracking) + penalties summed in order.
+pub fn nominal_reward(terms: &[f32; NUM_NOMINAL_TERMS]) -> (f32, f32, f32) {
+    let penalties = terms[3..].iter().fold(terms[2], |sum, term| sum + term);
+    (terms[0] + terms[1] + penalties, terms[0], terms[1])
 }
 
 /// R_reg of eq. 8 without the dt factor: w_reg ||a_res||^2.

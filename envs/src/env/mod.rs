@@ -17,6 +17,7 @@ use rapier3d::prelude::PhysicsWorld;
 mod losses;
 mod observe;
 mod reward;
+use reward::EpisodeSums;
 mod step;
 
 use crate::thermal::{MotorThermalState, OverheatEvent, ThermalModel, ThermalParams};
@@ -117,6 +118,8 @@ pub struct EpisodeReport {
     pub tracking_ang_vel_sum: f32,
     /// Undiscounted return.
     pub return_sum: f32,
+    /// Sum of each of [`crate::rewards::REWARD_TERMS`] (weighted, dt-scaled) over the episode.
+    pub reward_terms: [f32; crate::rewards::NUM_REWARD_TERMS],
     /// Why it ended.
     pub reason: EndReason,
     /// Terrain level the episode ran on.
@@ -151,15 +154,6 @@ pub struct EnvSlices<'a> {
     pub done: &'a mut u8,
     /// 1 where it ended by time-out (to bootstrap).
     pub time_out: &'a mut u8,
-}
-
-#[derive(Default, Clone)]
-struct EpisodeSums {
-    steps: u32,
-    tracking_lin_vel: f32,
-    tracking_ang_vel: f32,
-    total: f32,
-    command_speed: f32,
 }
 
 /// One environment's state.

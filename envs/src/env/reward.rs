@@ -4,10 +4,41 @@
 use super::{BaseState, Env, EnvShared, Kinematics, Stage, StepQuantities, NUM_HEIGHT_POINTS};
 use rapier3d::prelude::PhysicsWorld;
 
-use crate::rewards;
+use crate::rewards::{self, NUM_NOMINAL_TERMS, NUM_REWARD_TERMS};
+
+/// One step's reward and its terms.
+#[derive(Default)]
+pub(super) struct StepReward {
+    /// The reward, times dt.
+    pub total: f32,
+    /// Each of [`rewards::REWARD_TERMS`], weighted, times dt (before any clipping at zero).
+    pub terms: [f32; NUM_REWARD_TERMS],
+}
+
+/// An episode's running sums.
+#[derive(Default, Clone)]
+pub(super) struct EpisodeSums {
+    pub steps: u32,
+    pub total: f32,
+    pub command_speed: f32,
+    /// Each of [`rewards::REWARD_TERMS`] (the two tracking terms first).
+    pub terms: [f32; NUM_REWARD_TERMS],
+}
+
+impl EpisodeSums {
+    /// Adds one step's reward and commanded planar speed (m/s).
+    pub fn add(&mut self, reward: &StepReward, command_speed: f32) {
+        self.steps += 1;
+        self.total += reward.total;
+        self.command_speed += command_speed;
+        for (sum, term) in self.terms.iter_mut().zip(reward.terms) {
+            *sum += term;
+        }
+    }
+}
 
 impl Env {
-    /// Reward of the step (times dt) and its two tracking parts: Table I (R_nom) in every stage,
+    /// Reward of the step (times dt) and its terms: Table I (R_nom) in every stage,
     /// with the action terms on the residual actions plus R_th and R_reg in stage 2 (eq. 6), and R_th
     /// in the MTP stage when configured (its fine-tuning phase); legged_gym's extra terms where their
     /// weights are set; the total clipped at zero before the termination term when `only_positive`.
@@ -17,7 +48,7 @@ impl Env {
         world: &PhysicsWorld,
         kinematics: &Kinematics,
         terminated: bool,
-    ) -> (f32, f32, f32) {
+    ) -> StepReward {
         let config = &shared.config;
         let dt = config.policy_dt();
         let (foot_z, foot_speed) = self.feet_in_base_frame(world, &kinematics.base);
@@ -40,8 +71,11 @@ impl Env {
             foot_speed,
             actions,
         };
-        let (nominal, lin, ang) = rewards::nominal_reward(&config.rewards, &step, dt);
-        let nominal = nominal + self.legged_gym_terms(shared, world);
+        let table = rewards::nominal_terms(&config.rewards, &step, dt);
+        let (nominal, _, _) = rewards::nominal_reward(&table);
+        let extra = self.legged_gym_terms(shared, world);
+        let nominal = nominal + extra;
+        let (mut thermal_term, mut regularisation_term) = (0.0, 0.0);
         let thermal_config = &config.thermal;
         let thermal_reward = || {
             rewards::thermal_reward(
@@ -56,9 +90,12 @@ impl Env {
         let mut total = if residual_stage {
             let regularisation =
                 rewards::residual_regularisation(thermal_config.residual_regularisation, &self.residual_actions);
-            rewards::residual_reward(thermal_reward(), regularisation, nominal)
+            let thermal = thermal_reward();
+            (thermal_term, regularisation_term) = (thermal, regularisation);
+            rewards::residual_reward(thermal, regularisation, nominal)
         } else if config.stage == Stage::Mtp && thermal_config.reward_in_mtp {
-            nominal + thermal_reward()
+            thermal_term = thermal_reward();
+            nominal + thermal_term
         } else {
             nominal
         };
@@ -68,7 +105,15 @@ impl Env {
         if terminated {
             total += config.rewards.termination;
         }
-        (total * dt, lin * dt, ang * dt)
+        let mut terms = [0.0; NUM_REWARD_TERMS];
+        terms[..NUM_NOMINAL_TERMS].copy_from_slice(&table);
+        terms[NUM_NOMINAL_TERMS..].copy_from_slice(&[
+            extra,
+            thermal_term,
+            regularisation_term,
+            if terminated { config.rewards.termination } else { 0.0 },
+        ]);
+        StepReward { total: total * dt, terms: terms.map(|term| term * dt) }
     }
 
     /// legged_gym's terms that Table I lacks (torques, feet air time, collisions, soft joint limits),

@@ -34,14 +34,9 @@ impl Env {
         let blow_up = self.blown_up(&kinematics);
         let reason = self.termination(shared, world, &kinematics, blow_up);
         let terminated = matches!(reason, Some(EndReason::BaseContact | EndReason::LinkContact | EndReason::Tilt));
-        let (reward, lin, ang) =
-            if blow_up { (0.0, 0.0, 0.0) } else { self.reward(shared, world, &kinematics, terminated) };
-        *out.reward = reward;
-        self.sums.steps += 1;
-        self.sums.tracking_lin_vel += lin;
-        self.sums.tracking_ang_vel += ang;
-        self.sums.total += reward;
-        self.sums.command_speed += (self.commands[0].powi(2) + self.commands[1].powi(2)).sqrt();
+        let reward = if blow_up { Default::default() } else { self.reward(shared, world, &kinematics, terminated) };
+        *out.reward = reward.total;
+        self.sums.add(&reward, (self.commands[0].powi(2) + self.commands[1].powi(2)).sqrt());
 
         let Some(reason) = reason else {
             *out.done = 0;
@@ -131,9 +126,10 @@ impl Env {
                 ((position.x - self.spawn_xy[0]).powi(2) + (position.y - self.spawn_xy[1]).powi(2)).sqrt()
             },
             mean_command_speed: self.sums.command_speed / self.sums.steps.max(1) as f32,
-            tracking_lin_vel_sum: self.sums.tracking_lin_vel,
-            tracking_ang_vel_sum: self.sums.tracking_ang_vel,
+            tracking_lin_vel_sum: self.sums.terms[0],
+            tracking_ang_vel_sum: self.sums.terms[1],
             return_sum: self.sums.total,
+            reward_terms: self.sums.terms,
             reason,
             terrain_level: self.level,
             terrain_column: self.column,

@@ -114,6 +114,7 @@ mod tests {
             tracking_lin_vel_sum: tracking,
             tracking_ang_vel_sum: 0.0,
             return_sum: 0.0,
+            reward_terms: [0.0; thermoloco_envs::rewards::NUM_REWARD_TERMS],
             reason: EndReason::TimeOut,
             terrain_level: 0,
             terrain_column: 0,

@@ -3,6 +3,7 @@
 //! anything reaches training state; an error names the field at fault.
 
 use thermoloco_envs::layout::NUM_JOINTS;
+use thermoloco_envs::rewards::NUM_REWARD_TERMS;
 use thermoloco_envs::thermal::OverheatEvent;
 use thermoloco_envs::{EndReason, EpisodeReport, ObservationLayout, Stage};
 use thermoloco_proto::v1::{EpisodeStats, RolloutChunk};
@@ -90,6 +91,12 @@ fn episode(stats: &EpisodeStats, env_ids: &[u32], max_steps: u32) -> Result<Epis
     if values.iter().any(|value| !value.is_finite()) || stats.distance_m < 0.0 {
         return Err(invalid("episodes", "non-finite or negative statistics"));
     }
+    let reward_terms: [f32; NUM_REWARD_TERMS] = stats.reward_terms.as_slice().try_into().map_err(|_| {
+        invalid("episodes.reward_terms", format!("{} values, expected {NUM_REWARD_TERMS}", stats.reward_terms.len()))
+    })?;
+    if reward_terms.iter().any(|value| !value.is_finite()) {
+        return Err(invalid("episodes.reward_terms", "non-finite values"));
+    }
     if stats.length_steps == 0 || stats.length_steps > max_steps {
         return Err(invalid("episodes.length_steps", format!("{} is outside 1..={max_steps}", stats.length_steps)));
     }
@@ -106,6 +113,7 @@ fn episode(stats: &EpisodeStats, env_ids: &[u32], max_steps: u32) -> Result<Epis
         tracking_lin_vel_sum: stats.tracking_lin_vel_sum,
         tracking_ang_vel_sum: stats.tracking_ang_vel_sum,
         return_sum: stats.return_sum,
+        reward_terms,
         reason,
         terrain_level: stats.terrain_level as usize,
         terrain_column: stats.terrain_column as usize,
@@ -198,4 +206,49 @@ pub fn decode(chunk: &RolloutChunk, shape: &ChunkShape, bytes: usize) -> Result<
         last,
         bytes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stats() -> EpisodeStats {
+        EpisodeStats {
+            env_id: 3,
+            length_steps: 100,
+            distance_m: 1.5,
+            mean_command_speed: 0.5,
+            tracking_lin_vel_sum: 0.8,
+            tracking_ang_vel_sum: 0.3,
+            return_sum: 0.6,
+            reason: "time_out".into(),
+            terrain_level: 2,
+            terrain_column: 4,
+            peak_motor_temperature_c: 41.0,
+            first_overheat_s: -1.0,
+            first_overheat_motor: -1,
+            reward_terms: vec![0.1; NUM_REWARD_TERMS],
+        }
+    }
+
+    fn field_of(stats: &EpisodeStats) -> String {
+        match episode(stats, &[3], 1000) {
+            Err(RemoteError::InvalidChunk { field, .. }) => field,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn an_episodes_reward_terms_arrive_whole_and_finite() {
+        let report = episode(&stats(), &[3], 1000).unwrap();
+        assert_eq!(report.reward_terms, [0.1; NUM_REWARD_TERMS]);
+        // An older actor's message without the terms, one value short, or a NaN: refused by name.
+        for terms in [vec![], vec![0.1; NUM_REWARD_TERMS - 1], {
+            let mut terms = vec![0.1; NUM_REWARD_TERMS];
+            terms[5] = f32::NAN;
+            terms
+        }] {
+            assert_eq!(field_of(&EpisodeStats { reward_terms: terms, ..stats() }), "episodes.reward_terms");
+        }
+    }
 }

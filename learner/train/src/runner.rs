@@ -375,6 +375,7 @@ impl Runner {
             mean_episode_return: mean(reports.iter().map(|report| report.return_sum).collect()),
             mean_episode_length: mean(reports.iter().map(|report| report.length_steps as f32).collect()),
             track_lin_frac: track_lin_frac(reports, &self.context),
+            reward_terms: crate::metrics::episode_reward_terms(reports, self.config.env.sim.episode_length_s),
             mean_terrain_level: self.curriculum.mean_level(),
             lin_vel_x: self.curriculum.lin_vel_x,
             action_std: rollout.std.iter().sum::<f32>() / rollout.std.len().max(1) as f32,

@@ -49,6 +49,9 @@ pub struct IterationLog {
     pub mean_episode_length: Option<f32>,
     /// legged_gym's command-curriculum metric over the ended episodes.
     pub track_lin_frac: Option<f32>,
+    /// Each reward term's episode sum over the episode's full length, s, mean over the ended
+    /// episodes (legged_gym's `Episode/rew_*`); empty when none ended.
+    pub reward_terms: std::collections::BTreeMap<String, f32>,
     /// Mean terrain level.
     pub mean_terrain_level: f32,
     /// vx command range.
@@ -61,6 +64,25 @@ pub struct IterationLog {
     pub gather: GatherStats,
     /// Temperatures and the residual's intervention (stages whose critic observes temperatures).
     pub thermal: Option<ThermalStats>,
+}
+
+/// Each of the envs' reward terms summed over an episode and divided by `episode_length_s` (the full
+/// episode, as legged_gym divides), mean over `reports`.
+pub fn episode_reward_terms(
+    reports: &[thermoloco_envs::EpisodeReport],
+    episode_length_s: f32,
+) -> std::collections::BTreeMap<String, f32> {
+    if reports.is_empty() {
+        return Default::default();
+    }
+    let scale = 1.0 / (reports.len() as f32 * episode_length_s);
+    thermoloco_envs::rewards::REWARD_TERMS
+        .iter()
+        .enumerate()
+        .map(|(index, name)| {
+            (name.to_string(), reports.iter().map(|report| report.reward_terms[index]).sum::<f32>() * scale)
+        })
+        .collect()
 }
 
 /// Where each iteration's figures go: the Prometheus gauges (a no-op without an installed
