@@ -383,7 +383,10 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Calibrate { policy, json } => {
             let (loaded, trained) = thermoloco_eval::load_trained(&policy)?;
-            let report = thermoloco_eval::calibrate(&loaded, &trained)?;
+            let total_s = thermoloco_envs::calibration::CalibrationScenario::default().max_duration_s;
+            let bar = progress::CalibrateBar::new(total_s);
+            let report = thermoloco_eval::calibrate_with_progress(&loaded, &trained, &|seconds| bar.update(seconds))?;
+            bar.finish();
             write_report(&report, json.as_deref())
         }
         Command::Eval { command } => cli_eval::run(command),

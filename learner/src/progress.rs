@@ -100,3 +100,48 @@ impl TrainBar {
         }
     }
 }
+
+/// The progress bar of `thermoloco calibrate` (on a terminal): the loaded walk's simulated seconds of
+/// its longest duration; without a terminal a plain line every simulated minute.
+pub(crate) struct CalibrateBar {
+    bar: Option<ProgressBar>,
+    /// Simulated seconds the walk lasts at most.
+    total_s: f32,
+    /// Simulated minutes already printed (without a terminal).
+    minutes: std::cell::Cell<u32>,
+}
+
+impl CalibrateBar {
+    /// A bar over `total_s` simulated seconds.
+    pub fn new(total_s: f32) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = ProgressBar::new(total_s.ceil() as u64);
+            let style = ProgressStyle::with_template("calibrate [{bar:30}] {pos}/{len} simulated s | eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> ");
+            bar.set_style(style);
+            bar
+        });
+        Self { bar, total_s, minutes: std::cell::Cell::new(0) }
+    }
+
+    /// Shows the walk at `seconds` simulated seconds.
+    pub fn update(&self, seconds: f32) {
+        let minutes = (seconds / 60.0).floor() as u32;
+        match &self.bar {
+            Some(bar) => bar.set_position(seconds.min(self.total_s) as u64),
+            None if minutes > self.minutes.get() => {
+                self.minutes.set(minutes);
+                eprintln!("calibrate: {} of at most {:.0} simulated s", minutes * 60, self.total_s);
+            }
+            None => {}
+        }
+    }
+
+    /// Leaves the bar at its last state.
+    pub fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish();
+        }
+    }
+}

@@ -201,8 +201,11 @@ fn calibration_drives_a_residual_checkpoint_on_its_frozen_nominal() {
     let scenario = CalibrationScenario { max_duration_s: 3.0, ..Default::default() };
     let heat = |path: &std::path::Path| {
         let (policy, trained) = load_trained(path).unwrap();
-        let report =
-            calibration::run_with(&scenario, &mut PolicyDriver { policy: &policy, trained: &trained }).unwrap();
+        let report = calibration::run_with(
+            &scenario,
+            &mut PolicyDriver { policy: &policy, trained: &trained, progress: &|_| {} },
+        )
+        .unwrap();
         (matches!(policy, ActingPolicy::Residual(_)), report.final_temperatures_c)
     };
     let (nominal_is_residual, nominal_heat) = heat(&nominal_path);

@@ -28,4 +28,7 @@ pub mod walk;
 
 pub use error::{EvalError, Result};
 pub use thermoloco_core::{load_trained, trained_of};
-pub use walk::{act, calibrate, standing_spawn_height, sweep, walk, PolicyDriver, SweepRow, WalkCheck, WalkReport};
+pub use walk::{
+    act, calibrate, calibrate_with_progress, standing_spawn_height, sweep, walk, PolicyDriver, SweepRow, WalkCheck,
+    WalkReport,
+};

@@ -287,6 +287,8 @@ pub struct PolicyDriver<'a> {
     pub policy: &'a ActingPolicy,
     /// The config it was trained under (its env settings drive the scenarios' envs).
     pub trained: &'a TrainConfig,
+    /// Called with each step's number before it is acted (a progress bar).
+    pub progress: &'a dyn Fn(usize),
 }
 
 impl thermoloco_envs::calibration::Driver for PolicyDriver<'_> {
@@ -298,7 +300,8 @@ impl thermoloco_envs::calibration::Driver for PolicyDriver<'_> {
         self.trained.env.clone()
     }
 
-    fn actions(&mut self, envs: &VecEnv, _step: usize) -> DriverActions {
+    fn actions(&mut self, envs: &VecEnv, step: usize) -> DriverActions {
+        (self.progress)(step);
         let buffers = envs.buffers();
         let acted = self.policy.act(&buffers.histories, &buffers.residual, envs.num_envs());
         match acted.nominal {
@@ -315,8 +318,20 @@ pub fn calibrate(
     policy: &ActingPolicy,
     trained: &TrainConfig,
 ) -> Result<thermoloco_envs::calibration::CalibrationReport> {
+    calibrate_with_progress(policy, trained, &|_| {})
+}
+
+/// [`calibrate`], calling `progress` with the walk's simulated seconds before each policy step (the
+/// walk lasts at most `CalibrationScenario::default().max_duration_s`).
+pub fn calibrate_with_progress(
+    policy: &ActingPolicy,
+    trained: &TrainConfig,
+    progress: &dyn Fn(f32),
+) -> Result<thermoloco_envs::calibration::CalibrationReport> {
     use thermoloco_envs::calibration::{self, CalibrationScenario};
-    let mut driver = PolicyDriver { policy, trained };
+    let dt = trained.env.policy_dt();
+    let seconds = |step: usize| progress(step as f32 * dt);
+    let mut driver = PolicyDriver { policy, trained, progress: &seconds };
     Ok(calibration::run_with(&CalibrationScenario::default(), &mut driver)?)
 }
 
