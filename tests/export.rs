@@ -76,10 +76,13 @@ import numpy as np, torch
 folder = sys.argv[1]
 module = torch.jit.load(folder + "/policy.pt")
 check = json.load(open(folder + "/check.json"))
-actions = module(torch.tensor(check["history"], dtype=torch.float32)).detach().numpy()
+inputs = [torch.tensor(check["history"], dtype=torch.float32)]
+if "residual_observation" in check:
+    inputs.append(torch.tensor(check["residual_observation"], dtype=torch.float32))
+actions = module(*inputs).detach().numpy()
 expected = np.array(check["actions"], dtype=np.float32)
 print(json.dumps({"rows": int(actions.shape[0]), "max_error": float(np.abs(actions - expected).max()),
-                  "largest_action": float(np.abs(expected).max())}))
+                  "largest_action": float(np.abs(expected).max()), "inputs": len(inputs)}))
 "#;
 
 #[test]
@@ -87,8 +90,9 @@ fn exported_torchscript_policies_load_in_torch_and_act_as_the_rust_forward_pass(
     // The torch wheel `make setup` installed (what .libtorch links to) is the interpreter's torch.
     let torch_site = std::fs::canonicalize(thermoloco_tests::workspace().join(".libtorch")).unwrap();
     let torch_site = torch_site.parent().unwrap().to_path_buf();
-    for policy in ["default", "nlp"] {
-        let out = std::env::temp_dir().join(format!("thermoloco-torchscript-{policy}-{}", std::process::id()));
+    let residual = thermoloco_tests::workspace().join(RESIDUAL).display().to_string();
+    for (index, policy) in ["default", "nlp", residual.as_str()].into_iter().enumerate() {
+        let out = std::env::temp_dir().join(format!("thermoloco-torchscript-{index}-{}", std::process::id()));
         let exported = Command::new(thermoloco_tests::binary("thermoloco"))
             .args(["export", "--policy", policy, "--format", "torchscript", "--out"])
             .arg(&out)
@@ -103,17 +107,12 @@ fn exported_torchscript_policies_load_in_torch_and_act_as_the_rust_forward_pass(
             .unwrap();
         assert!(run.status.success(), "{policy}: {}", String::from_utf8_lossy(&run.stderr));
         let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
-        // Traced on one history, run on 16: the batch size is not baked into the module.
+        // Traced on one history, run on 16: the batch size is not baked into the module. A residual
+        // module also reads eq. 5's observation, and acts clip(nominal) + clip(residual).
         assert_eq!(report["rows"], 16, "{policy}: {report}");
+        assert_eq!(report["inputs"], if policy == residual { 2 } else { 1 }, "{policy}: {report}");
         assert!(report["largest_action"].as_f64().unwrap() > 0.1, "{policy}: {report}");
         assert!(report["max_error"].as_f64().unwrap() < 1e-5, "{policy}: {report}");
         let _ = std::fs::remove_dir_all(&out);
     }
-    let refused = Command::new(thermoloco_tests::binary("thermoloco"))
-        .args(["export", "--policy", RESIDUAL, "--format", "torchscript", "--out", "/tmp/never"])
-        .current_dir(thermoloco_tests::workspace())
-        .output()
-        .unwrap();
-    assert!(!refused.status.success());
-    assert!(String::from_utf8_lossy(&refused.stderr).contains("residual policy exports as ONNX"));
 }

@@ -319,7 +319,23 @@ pub fn export(source: &thermoloco_core::checkpoint::Checkpoint, out: &std::path:
     };
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     std::fs::write(out.join("policy.onnx"), model).context("cannot write policy.onnx")?;
+    write_metadata(source, out, "ONNX")
+}
+
+/// Writes `policy.json` of `source` into `out`, naming the model's `format` (any stage): the
+/// deploy metadata, a residual's second input and outputs, the checkpoint's provenance.
+pub fn write_metadata(
+    source: &thermoloco_core::checkpoint::Checkpoint,
+    out: &std::path::Path,
+    format: &str,
+) -> anyhow::Result<()> {
+    let trained = &source.meta.config;
+    let layout = trained.env.layout();
+    let residual = trained.env.stage == thermoloco_envs::Stage::Residual;
+    let shape =
+        thermoloco_core::trained::policy_shape(trained, &layout, residual || layout.actor_block("v_hat").is_some());
     let mut meta = metadata(trained, &shape);
+    meta["model"] = format.into();
     if residual {
         meta["inputs"]["residual_observation"] = residual_input(&layout);
         meta["outputs"]["actions"]["meaning"] =
@@ -327,6 +343,10 @@ pub fn export(source: &thermoloco_core::checkpoint::Checkpoint, out: &std::path:
         meta["outputs"]["nominal_actions"] =
             serde_json::json!({"shape": ["N", NUM_JOINTS], "meaning": "the frozen nominal's raw means"});
         meta["outputs"]["residual_actions"] = serde_json::json!({"shape": ["N", NUM_JOINTS], "meaning": "the residual's raw means (eq. 5's last_residual_action next step)"});
+    }
+    if format.starts_with("TorchScript") {
+        // A TorchScript method returns one value: the actions.
+        meta["outputs"] = serde_json::json!({"actions": meta["outputs"]["actions"].clone()});
     }
     meta["iteration"] = source.meta.iteration.into();
     meta["samples"] = source.meta.samples.into();
