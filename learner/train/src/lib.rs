@@ -7,6 +7,7 @@ pub mod adam;
 pub mod bench;
 pub mod error;
 pub mod him;
+pub mod losses;
 pub mod metrics;
 pub mod networks;
 pub mod pipeline;
