@@ -19,6 +19,32 @@ fn calibration_scenario_meets_the_papers_hardware_targets() {
     }
 }
 
+/// The nominal trained under the joint losses, on which their thermal calibration was set.
+const LOSSY_NOMINAL: &str = "learner/checkpoints/nlp-joint-losses/iter_0001040";
+
+#[test]
+fn under_the_joint_losses_the_calibrated_model_heats_the_lossy_nominal_as_the_hardware() {
+    // `thermoloco calibrate` walks the policy in the physics it was trained in (joint losses on),
+    // where the thermal file's `with_joint_losses` torque constant applies.
+    let json = std::env::temp_dir().join(format!("thermoloco-lossy-calibration-{}.json", std::process::id()));
+    let output = std::process::Command::new(thermoloco_tests::binary("thermoloco"))
+        .args(["calibrate", "--policy"])
+        .arg(thermoloco_tests::workspace().join(LOSSY_NOMINAL))
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    std::fs::remove_file(&json).unwrap();
+    assert_eq!(report["scenario"]["joint_losses"], true, "{report}");
+    assert!(report["terminated_s"].is_null(), "{report}");
+    let seconds = report["seconds_to_60c"].as_f64().expect("a motor passes 60 C");
+    assert!((240.0..=360.0).contains(&seconds), "60 C after {seconds} s, target 5 min +- 1 min");
+    let speed = report["mean_speed_m_s"].as_f64().unwrap();
+    assert!((speed - 1.0).abs() < 0.15, "walked at {speed} m/s");
+}
+
 fn stage_config(stage: Stage) -> EnvConfig {
     EnvConfig {
         num_envs: 4,

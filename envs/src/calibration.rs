@@ -30,13 +30,24 @@ pub struct CalibrationScenario {
     pub initial_c: f64,
     /// Longest simulated time, s.
     pub max_duration_s: f32,
-    /// Thermal parameters (`None`: the embedded A1 file).
+    /// Thermal parameters (`None`: the driver's, by default the embedded A1 file).
     pub params: Option<ThermalParams>,
+    /// The scripted trot's physics: the robot file's joint losses on (`sim.joint_losses`); a trained
+    /// policy walks in the physics it was trained in instead.
+    pub joint_losses: bool,
 }
 
 impl Default for CalibrationScenario {
     fn default() -> Self {
-        Self { payload_kg: 3.0, speed_m_s: 1.0, ambient_c: 25.0, initial_c: 30.0, max_duration_s: 600.0, params: None }
+        Self {
+            payload_kg: 3.0,
+            speed_m_s: 1.0,
+            ambient_c: 25.0,
+            initial_c: 30.0,
+            max_duration_s: 600.0,
+            params: None,
+            joint_losses: false,
+        }
     }
 }
 
@@ -101,16 +112,28 @@ pub trait Driver {
 /// The scripted heading/speed-controlled trot, one controller per env.
 pub struct ScriptedTrot {
     controllers: Vec<TrotController>,
+    joint_losses: bool,
 }
 
 impl ScriptedTrot {
-    /// Trot controllers for `envs` envs at `speed` m/s.
+    /// Trot controllers for `envs` envs at `speed` m/s, on frictionless joints.
     pub fn new(envs: usize, speed: f32) -> Self {
-        Self { controllers: vec![TrotController::new(speed); envs] }
+        Self { controllers: vec![TrotController::new(speed); envs], joint_losses: false }
+    }
+
+    /// The same trot with the robot file's joint losses on (`sim.joint_losses`) or off.
+    pub fn with_joint_losses(mut self, joint_losses: bool) -> Self {
+        self.joint_losses = joint_losses;
+        self
     }
 }
 
 impl Driver for ScriptedTrot {
+    fn trained_env(&self) -> EnvConfig {
+        let defaults = EnvConfig::default();
+        EnvConfig { sim: SimConfig { joint_losses: self.joint_losses, ..defaults.sim }, ..defaults }
+    }
+
     fn actions(&mut self, envs: &VecEnv, step: usize) -> DriverActions {
         let (dt, scale) = (envs.config().policy_dt(), envs.config().control.action_scale);
         let mut actions = Vec::with_capacity(envs.num_envs() * NUM_JOINTS);
@@ -142,7 +165,8 @@ fn straight_commands(config: &mut EnvConfig, speed: f32) {
 }
 
 /// A scenario's envs: the driver's trained physics, control, observations (noise off), rewards and
-/// termination; the scenario's count, terrain, randomisation, episode length and thermal model.
+/// termination; the scenario's count, terrain, randomisation and episode length; the scenario's
+/// thermal parameters, else the driver's (resolved for its physics by the envs).
 fn scenario_env(
     driver: &dyn Driver,
     num_envs: usize,
@@ -162,14 +186,14 @@ fn scenario_env(
         observations: ObservationConfig { noise: false, ..trained.observations },
         rewards: trained.rewards,
         termination: trained.termination,
-        thermal: crate::thermal::ThermalConfig { params, ..Default::default() },
+        thermal: crate::thermal::ThermalConfig { params: params.or(trained.thermal.params), ..Default::default() },
         ..EnvConfig::default()
     }
 }
 
 /// Runs the walk under the scripted trot and the cooling analysis.
 pub fn run(scenario: &CalibrationScenario) -> Result<CalibrationReport> {
-    run_with(scenario, &mut ScriptedTrot::new(1, scenario.speed_m_s))
+    run_with(scenario, &mut ScriptedTrot::new(1, scenario.speed_m_s).with_joint_losses(scenario.joint_losses))
 }
 
 /// Runs the walk under `driver` and the cooling analysis.
@@ -184,8 +208,9 @@ pub fn run_with(scenario: &CalibrationScenario, driver: &mut dyn Driver) -> Resu
     );
     straight_commands(&mut config, scenario.speed_m_s);
     let dt = config.policy_dt();
+    let model = ThermalModel::new(config.thermal.resolved_params(config.sim.joint_losses));
+    let physics = CalibrationScenario { joint_losses: config.sim.joint_losses, ..scenario.clone() };
     let mut envs = VecEnv::new(config, 1)?;
-    let model = ThermalModel::new(scenario.params.clone().unwrap_or_else(ThermalParams::a1));
     envs.set_temperatures(0, scenario.ambient_c, &[scenario.initial_c; NUM_MOTORS]);
     let (mut speed_sum, mut steps) = (0.0f32, 0usize);
     let (mut crossing, mut terminated_s) = (None, None);
@@ -217,7 +242,7 @@ pub fn run_with(scenario: &CalibrationScenario, driver: &mut dyn Driver) -> Resu
         mean_speed_m_s: speed_sum / steps.max(1) as f32,
         walked_s: steps as f32 * dt,
         cooling_time_constants_s: cooling_time_constants(&model, scenario.ambient_c, 60.0),
-        scenario: scenario.clone(),
+        scenario: physics,
     })
 }
 
@@ -280,8 +305,9 @@ pub fn run_course(
     kind: crate::terrain::TerrainKind,
     trials: usize,
     params: Option<ThermalParams>,
+    joint_losses: bool,
 ) -> Result<CourseReport> {
-    run_course_with(kind, trials, params, &mut ScriptedTrot::new(trials, 1.0))
+    run_course_with(kind, trials, params, &mut ScriptedTrot::new(trials, 1.0).with_joint_losses(joint_losses))
 }
 
 /// Runs `trials` trials on a course under `driver`.

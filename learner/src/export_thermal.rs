@@ -11,9 +11,10 @@ const INTERVALS: usize = 250;
 const START_C: f64 = 30.0;
 const AMBIENT_C: f64 = 25.0;
 
-/// The thermal parameters `trained` ran with (the embedded A1 model unless the config names others).
+/// The thermal parameters `trained` ran with (the embedded A1 model unless the config names others,
+/// resolved for its physics: with or without the joint losses).
 pub fn params_of(trained: &thermoloco_core::TrainConfig) -> ThermalParams {
-    trained.env.thermal.params.clone().unwrap_or_else(ThermalParams::a1)
+    trained.env.thermal.resolved_params(trained.env.sim.joint_losses)
 }
 
 /// The reference run: seeded RMS torques (0-20 N m), mean joint speeds (0-15 rad/s) and body speeds

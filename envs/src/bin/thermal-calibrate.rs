@@ -1,6 +1,6 @@
 //! Runs the thermal calibration scenario and prints/writes its report.
 //!
-//! `cargo run --release -p thermoloco-envs --bin thermal-calibrate -- --json FILE [--params FILE.toml]`
+//! `cargo run --release -p thermoloco-envs --bin thermal-calibrate -- --json FILE [--params FILE.toml] [--joint-losses]`
 
 use std::path::PathBuf;
 
@@ -29,6 +29,10 @@ struct Args {
     /// Trials per course.
     #[arg(long, default_value_t = 8)]
     trials: usize,
+    /// Walk with the robot file's joint losses on (`sim.joint_losses`; the parameter file's
+    /// `with_joint_losses` calibration then applies).
+    #[arg(long)]
+    joint_losses: bool,
     /// Longest walk, s.
     #[arg(long, default_value_t = 600.0)]
     max_duration_s: f32,
@@ -47,6 +51,7 @@ fn main() -> anyhow::Result<()> {
         payload_kg: args.payload_kg,
         max_duration_s: args.max_duration_s,
         params,
+        joint_losses: args.joint_losses,
         ..Default::default()
     };
     let report = calibration::run(&scenario)?;
@@ -54,7 +59,7 @@ fn main() -> anyhow::Result<()> {
     if args.courses {
         let mut courses = Vec::new();
         for kind in [TerrainKind::StairsCourse, TerrainKind::SlopeCourse] {
-            courses.push(calibration::run_course(kind, args.trials, scenario.params.clone())?);
+            courses.push(calibration::run_course(kind, args.trials, scenario.params.clone(), args.joint_losses)?);
         }
         value["courses"] = serde_json::to_value(courses)?;
     }

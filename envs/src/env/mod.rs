@@ -20,7 +20,7 @@ mod reward;
 use reward::EpisodeSums;
 mod step;
 
-use crate::thermal::{MotorThermalState, OverheatEvent, ThermalModel, ThermalParams};
+use crate::thermal::{MotorThermalState, OverheatEvent, ThermalModel};
 pub use losses::{joint_friction_torque, FRICTION_SMOOTHING_RAD_S};
 
 /// Read-only data shared by every env of a vector.
@@ -54,7 +54,7 @@ impl EnvShared {
     pub fn new(config: EnvConfig, robot: RobotDescription, terrain: Terrain) -> Self {
         let robot = if config.sim.joint_losses { robot } else { robot.without_joint_losses() };
         let ground_shape = terrain.collider_shape();
-        let thermal_params = config.thermal.params.clone().unwrap_or_else(ThermalParams::a1);
+        let thermal_params = config.thermal.resolved_params(config.sim.joint_losses);
         let links_named = |suffixes: &[String]| -> Vec<usize> {
             let matches = |name: &str| suffixes.iter().any(|suffix| name.ends_with(suffix.as_str()));
             robot.links.iter().enumerate().filter(|(_, link)| matches(&link.name)).map(|(index, _)| index).collect()

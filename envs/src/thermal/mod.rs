@@ -13,7 +13,7 @@ mod state;
 
 use nalgebra::{SMatrix, SVector};
 
-pub use params::{ComputerParams, CouplingParams, MotorParams, ThermalParams, A1_THERMAL_TOML};
+pub use params::{ComputerParams, CouplingParams, JointLossCalibration, MotorParams, ThermalParams, A1_THERMAL_TOML};
 pub use state::{InitialMotorDraw, MotorThermalState, OverheatEvent, Protection, ThermalConfig, ThermalWeighting};
 
 /// Number of thermal nodes.

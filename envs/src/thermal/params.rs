@@ -21,6 +21,19 @@ pub struct ThermalParams {
     pub computer: ComputerParams,
     /// Node-to-node conductances.
     pub coupling: CouplingParams,
+    /// What changes when the envs model the joints' losses (`sim.joint_losses`); `None`: nothing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub with_joint_losses: Option<JointLossCalibration>,
+}
+
+/// The calibrated values that replace the frictionless ones under the joint losses: the motors
+/// then also supply the torque the joints' damping and friction take, so the same hardware heating
+/// needs another joule coefficient (the one calibrated group, 1.5 R / (gear Kt)^2).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct JointLossCalibration {
+    /// Motor torque constant under the joint losses, N m / A.
+    pub torque_constant_nm_per_a: f64,
 }
 
 /// Parameters of one motor node.
@@ -85,6 +98,17 @@ impl ThermalParams {
         Self::from_toml_str(A1_THERMAL_TOML).expect("the embedded thermal parameters are valid")
     }
 
+    /// The parameters the model runs with under the given physics: with `joint_losses`, the
+    /// file's `with_joint_losses` values replace the frictionless ones. The result has no
+    /// `with_joint_losses` table left: it is what the model uses (and what an export carries).
+    pub fn for_physics(mut self, joint_losses: bool) -> Self {
+        if let (true, Some(calibration)) = (joint_losses, &self.with_joint_losses) {
+            self.motor.torque_constant_nm_per_a = calibration.torque_constant_nm_per_a;
+        }
+        self.with_joint_losses = None;
+        self
+    }
+
     /// Parses and validates a parameter file.
     pub fn from_toml_str(text: &str) -> Result<Self> {
         let params: Self =
@@ -106,6 +130,10 @@ impl ThermalParams {
             ("thermal.computer.capacitance_j_per_k", self.computer.capacitance_j_per_k),
             ("thermal.computer.ambient_conductance_w_per_k", self.computer.ambient_conductance_w_per_k),
         ];
+        let joint_loss_torque_constant = self.with_joint_losses.as_ref().map(|values| values.torque_constant_nm_per_a);
+        let positive = positive.into_iter().chain(
+            joint_loss_torque_constant.map(|value| ("thermal.with_joint_losses.torque_constant_nm_per_a", value)),
+        );
         for (field, value) in positive {
             if !(value.is_finite() && value > 0.0) {
                 return Err(invalid(field, format!("must be positive, got {value}")));

@@ -81,6 +81,14 @@ pub struct ThermalConfig {
     pub params: Option<super::ThermalParams>,
 }
 
+impl ThermalConfig {
+    /// The model's parameters under the given physics (`sim.joint_losses`): the config's own or the
+    /// embedded A1 file's, with its joint-loss calibration applied when the losses are on.
+    pub fn resolved_params(&self, joint_losses: bool) -> super::ThermalParams {
+        self.params.clone().unwrap_or_else(super::ThermalParams::a1).for_physics(joint_losses)
+    }
+}
+
 impl Default for ThermalConfig {
     fn default() -> Self {
         Self {

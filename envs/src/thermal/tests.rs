@@ -195,3 +195,41 @@ fn every_parameter_states_its_provenance() {
         last_tag = false;
     }
 }
+
+#[test]
+fn the_joint_loss_calibration_changes_only_the_joule_heat_and_only_under_the_losses() {
+    let file = ThermalParams::a1();
+    let calibrated =
+        file.with_joint_losses.as_ref().expect("the A1 file calibrates the joint losses").torque_constant_nm_per_a;
+    let frictionless = file.clone().for_physics(false);
+    let lossy = file.clone().for_physics(true);
+    assert_eq!(frictionless.motor, file.motor, "frictionless physics keeps the file's motor");
+    assert_eq!(lossy.motor.torque_constant_nm_per_a, calibrated);
+    assert_eq!(
+        MotorParams { torque_constant_nm_per_a: file.motor.torque_constant_nm_per_a, ..lossy.motor.clone() },
+        file.motor,
+        "only the torque constant changes"
+    );
+    assert!(frictionless.with_joint_losses.is_none() && lossy.with_joint_losses.is_none(), "resolved parameters");
+    // At equal torque (9.1 N m at the joint, 1 N m at the motor) and 25 C, the joule heat scales as
+    // (Kt / Kt')^2; the driver heat is unchanged.
+    let (mut torques, temperatures) = ([0.0f32; NUM_MOTORS], uniform(25.0));
+    torques[2] = 9.1;
+    let joule = |params: &ThermalParams| {
+        ThermalModel::new(params.clone()).heat_inputs(&torques, &[0.0; NUM_MOTORS], &temperatures)[2]
+            - params.motor.driver_heat_w
+    };
+    let expected = (file.motor.torque_constant_nm_per_a / calibrated).powi(2);
+    assert!((joule(&lossy) / joule(&frictionless) - expected).abs() < 1e-9, "joule ratio");
+}
+
+#[test]
+fn a_bad_joint_loss_torque_constant_names_its_field() {
+    let start = A1_THERMAL_TOML.find("[with_joint_losses]").unwrap();
+    let table = A1_THERMAL_TOML[start..].replace("\ntorque_constant_nm_per_a = ", "\ntorque_constant_nm_per_a = -");
+    let error = ThermalParams::from_toml_str(&format!("{}{table}", &A1_THERMAL_TOML[..start])).unwrap_err().to_string();
+    assert!(error.contains("thermal.with_joint_losses.torque_constant_nm_per_a"), "{error}");
+    // A parameter file without the table is still valid and runs the frictionless values under the losses.
+    let without = ThermalParams::from_toml_str(&A1_THERMAL_TOML[..start]).unwrap();
+    assert_eq!(without.clone().for_physics(true).motor, without.motor);
+}

@@ -14,7 +14,6 @@ use thermoloco_core::curriculum::{track_lin_frac, CurriculumContext, CurriculumS
 use thermoloco_core::source::{GatherStats, LocalSource, PolicyWeights, RolloutSource};
 use thermoloco_core::{policy_shape, TrainConfig};
 use thermoloco_envs::terrain::Terrain;
-use thermoloco_envs::thermal::ThermalParams;
 use thermoloco_envs::{EnvConfig, EpisodeReport, ObservationLayout, Stage, VecEnv};
 
 use crate::error::{invalid, Result};
@@ -256,7 +255,7 @@ impl Runner {
             wall_time_s = meta.wall_time_s;
             source.apply_curriculum(&curriculum, true)?;
         }
-        let limit_c = config.env.thermal.params.clone().unwrap_or_else(ThermalParams::a1).max_temperature_c as f32;
+        let limit_c = config.env.thermal.resolved_params(config.env.sim.joint_losses).max_temperature_c as f32;
         Ok(Self {
             config,
             networks,
