@@ -41,8 +41,9 @@ pub(crate) struct OutputArgs {
     /// built with the `replay` feature (this binary: `cargo build --release --features replay`).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
-    /// Robots of each run the replay records (1 to 8).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=8))]
+    /// Robots of each run the replay records (at least 1, at most the evaluator's `MAX_REPLAY_ROBOTS`).
+    #[arg(long, default_value_t = 1,
+        value_parser = clap::value_parser!(u32).range(1..=i64::from(thermoloco_eval::service::MAX_REPLAY_ROBOTS)))]
     pub record_robots: u32,
 }
 
