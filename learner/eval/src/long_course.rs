@@ -15,7 +15,7 @@ use thermoloco_envs::thermal::{Protection, MOTOR_NAMES};
 use thermoloco_envs::{EndReason, EnvConfig, VecEnv};
 
 use crate::error::Result;
-use crate::scenario::{envs_with, hold_commands, Control};
+use crate::scenario::{envs_with, hold_commands, step_policy_observed, Control};
 use crate::terrain_trials::hottest_of;
 
 /// Settings of the long course.
@@ -313,20 +313,18 @@ fn step_and_measure(
     walkers: &[Walker],
     rms: &mut RmsAccumulator,
 ) -> Result<()> {
-    let buffers = envs.buffers();
-    let acted = policy.act(&buffers.histories, &buffers.residual, envs.num_envs());
-    let Some(nominal) = acted.nominal else {
-        envs.step(&acted.mean, None)?;
-        return Ok(());
-    };
-    for (index, (env, walker)) in envs.envs().iter().zip(walkers).enumerate() {
-        if walker.ended.is_none() {
-            let temperatures = env.thermal().motor_temperatures();
-            rms.add(temperatures[hottest_of(&temperatures)], &acted.mean[index * NUM_JOINTS..][..NUM_JOINTS]);
+    step_policy_observed(policy, envs, |envs, acted| {
+        // Only a residual policy has residual actions to measure.
+        if acted.nominal.is_none() {
+            return;
         }
-    }
-    envs.step(&nominal, Some(&acted.mean))?;
-    Ok(())
+        for (index, (env, walker)) in envs.envs().iter().zip(walkers).enumerate() {
+            if walker.ended.is_none() {
+                let temperatures = env.thermal().motor_temperatures();
+                rms.add(temperatures[hottest_of(&temperatures)], &acted.mean[index * NUM_JOINTS..][..NUM_JOINTS]);
+            }
+        }
+    })
 }
 
 /// The robots whose episode ended in a fall this step, with the reason.

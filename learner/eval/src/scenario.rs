@@ -386,8 +386,19 @@ pub fn envs_with(
 
 /// One policy step of `envs` with `policy` acting with its means (a residual on its frozen nominal).
 pub fn step_policy(policy: &ActingPolicy, envs: &mut VecEnv) -> Result<()> {
+    step_policy_observed(policy, envs, |_, _| {})
+}
+
+/// [`step_policy`], first showing `observe` the envs and what the policy chose (`Acted::mean`, shape
+/// [N, 12]: a residual policy's residual actions, its frozen nominal's in `Acted::nominal`).
+pub fn step_policy_observed(
+    policy: &ActingPolicy,
+    envs: &mut VecEnv,
+    observe: impl FnOnce(&VecEnv, &thermoloco_actor::Acted),
+) -> Result<()> {
     let buffers = envs.buffers();
     let acted = policy.act(&buffers.histories, &buffers.residual, envs.num_envs());
+    observe(envs, &acted);
     match acted.nominal {
         Some(nominal) => envs.step(&nominal, Some(&acted.mean))?,
         None => envs.step(&acted.mean, None)?,
