@@ -10,7 +10,7 @@ use plotters::prelude::*;
 use thermoloco_envs::thermal::MOTOR_NAMES;
 
 use crate::long_course::{CourseOutcome, LongCourseReport, ResidualRms};
-use crate::plots::{Area, Drawn, FAMILY, POLICY_COLOURS};
+use crate::plots::{draw_legend, Area, Drawn, FAMILY, POLICY_COLOURS};
 use crate::scenario::{PolicyReport, Reports};
 use crate::terrain_trials::Spread;
 
@@ -156,12 +156,7 @@ pub fn hottest_over_time(root: &Area<'_>, reports: &Reports) -> Drawn {
             }
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font((FAMILY, 14))
-        .draw()?;
+    draw_legend(&mut chart, 14)?;
     Ok(())
 }
 

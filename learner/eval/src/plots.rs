@@ -25,6 +25,20 @@ pub(crate) type Drawn = Result<(), Box<dyn Error>>;
 /// The drawing area a plot draws on.
 pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
+/// Draws a chart's series labels in the plots' one legend style (text of `font_size` px).
+pub(crate) fn draw_legend<'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+    font_size: u32,
+) -> Drawn {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font((FAMILY, font_size))
+        .draw()?;
+    Ok(())
+}
+
 /// One colour per policy, in request order (then repeated).
 pub(crate) const POLICY_COLOURS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
@@ -160,12 +174,7 @@ fn outcome_bars(root: &Area<'_>, reports: &Reports) -> Drawn {
             .label(outcome.name())
             .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 12, y + 6)], colour.filled()));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font((FAMILY, 14))
-        .draw()?;
+    draw_legend(&mut chart, 14)?;
     Ok(())
 }
 
@@ -213,12 +222,7 @@ fn error_against_peak(root: &Area<'_>, reports: &Reports) -> Drawn {
             .label(name.as_str())
             .legend(move |(x, y)| Circle::new((x + 6, y), 5, colour.filled()));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font((FAMILY, 14))
-        .draw()?;
+    draw_legend(&mut chart, 14)?;
     Ok(())
 }
 
@@ -267,12 +271,7 @@ fn step_responses(root: &Area<'_>, reports: &Reports) -> Drawn {
                 .label(name.as_str())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], colour.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .label_font((FAMILY, 12))
-            .draw()?;
+        draw_legend(&mut chart, 12)?;
     }
     Ok(())
 }
