@@ -11,10 +11,13 @@ const INTERVALS: usize = 250;
 const START_C: f64 = 30.0;
 const AMBIENT_C: f64 = 25.0;
 
-/// The thermal parameters `trained` ran with (the embedded A1 model unless the config names others,
-/// resolved for its physics: with or without the joint losses).
+/// The thermal parameters an export carries: those `trained` names (the embedded A1 model unless
+/// the config names others) resolved for the physics a deployed policy meets, joints with losses
+/// (MuJoCo Menagerie's A1, and the robot): there the motors supply the loss torque too, so the
+/// file's `with_joint_losses` calibration is the one that heats like the hardware, whichever
+/// physics the policy was trained in.
 pub fn params_of(trained: &thermoloco_core::TrainConfig) -> ThermalParams {
-    trained.env.thermal.resolved_params(trained.env.sim.joint_losses)
+    trained.env.thermal.resolved_params(true)
 }
 
 /// The reference run: seeded RMS torques (0-20 N m), mean joint speeds (0-15 rad/s) and body speeds
