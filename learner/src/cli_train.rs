@@ -17,10 +17,10 @@ use thermoloco_train::metrics::{prometheus, IterationLog};
 use thermoloco_train::pipeline::{self, Rollouts, StageKind};
 use thermoloco_train::Runner;
 
-use crate::{load_config, StageArg, TrainArgs};
+use crate::{StageArg, TrainArgs};
 
 fn configure(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
-    let mut config = load_config(args.preset, &args.config)?;
+    let mut config = args.source.load()?;
     if let Some(run_dir) = &args.run_dir {
         config.run_dir = run_dir.clone();
     }

@@ -140,12 +140,9 @@ enum BenchCommand {
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct TrainArgs {
-    /// Preset (replaced by --config).
-    #[arg(long, value_enum, default_value_t = Preset::Laptop)]
-    preset: Preset,
-    /// TOML config (replaces the preset).
-    #[arg(long)]
-    config: Option<PathBuf>,
+    /// The config: a preset or a file, then `--set` overrides.
+    #[command(flatten)]
+    source: ConfigSource,
     /// Stage to train: nominal, residual (needs --nominal), mtp, or all (the whole pipeline in RUN_DIR/<stage>/).
     #[arg(long, value_enum, default_value_t = StageArg::Nominal)]
     stage: StageArg,
@@ -260,36 +257,49 @@ impl DeviceArg {
 enum ConfigCommand {
     /// Validate a preset or file and print the samples, iterations and memory it needs.
     Check {
-        /// Preset.
-        #[arg(long, value_enum, default_value_t = Preset::Laptop)]
-        preset: Preset,
-        /// TOML config (replaces the preset).
-        #[arg(long)]
-        config: Option<PathBuf>,
+        /// The config: a preset or a file, then `--set` overrides.
+        #[command(flatten)]
+        source: ConfigSource,
     },
     /// Print a preset or file as a complete TOML config, a starting point for `--config FILE`.
     Show {
-        /// Preset.
-        #[arg(long, value_enum, default_value_t = Preset::Laptop)]
-        preset: Preset,
-        /// TOML config (replaces the preset).
-        #[arg(long)]
-        config: Option<PathBuf>,
+        /// The config: a preset or a file, then `--set` overrides.
+        #[command(flatten)]
+        source: ConfigSource,
     },
 }
 
-pub(crate) fn load_config(preset: Preset, path: &Option<PathBuf>) -> anyhow::Result<TrainConfig> {
-    match path {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-            Ok(TrainConfig::from_toml_str(&text).with_context(|| format!("in {}", path.display()))?)
-        }
-        None => Ok(TrainConfig::preset(preset.name())?),
+/// Where a train config comes from: a preset or a TOML file, then field overrides.
+#[derive(clap::Args, Debug)]
+pub(crate) struct ConfigSource {
+    /// Preset (replaced by --config).
+    #[arg(long, value_enum, default_value_t = Preset::Laptop)]
+    preset: Preset,
+    /// TOML config (replaces the preset).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one config field: KEY=VALUE, KEY dotted (`--set env.thermal.weighting=printed`,
+    /// `--set ppo.learning_rate_bounds=[1e-5,1e-3]`); repeatable, applied in order.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+}
+
+impl ConfigSource {
+    /// The preset or file, with the overrides applied, validated.
+    pub(crate) fn load(&self) -> anyhow::Result<TrainConfig> {
+        let base = match &self.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+                TrainConfig::from_toml_str(&text).with_context(|| format!("in {}", path.display()))?
+            }
+            None => TrainConfig::preset(self.preset.name())?,
+        };
+        Ok(base.with_overrides(&self.overrides)?)
     }
 }
 
-fn config_check(preset: Preset, path: &Option<PathBuf>) -> anyhow::Result<()> {
-    let config = load_config(preset, path)?;
+fn config_check(source: &ConfigSource) -> anyhow::Result<()> {
+    let config = source.load()?;
     config.validate()?;
     let memory = config.memory_estimate();
     println!("config is valid");
@@ -376,9 +386,9 @@ fn main() -> anyhow::Result<()> {
             let tls = cli_train::server_tls(tls_cert.as_deref(), tls_key.as_deref())?;
             cli_train::train(train, Some(listen), tls)
         }
-        Command::Config { command: ConfigCommand::Check { preset, config } } => config_check(preset, &config),
-        Command::Config { command: ConfigCommand::Show { preset, config } } => {
-            print!("{}", load_config(preset, &config)?.to_toml_string()?);
+        Command::Config { command: ConfigCommand::Check { source } } => config_check(&source),
+        Command::Config { command: ConfigCommand::Show { source } } => {
+            print!("{}", source.load()?.to_toml_string()?);
             Ok(())
         }
         Command::Calibrate { policy, json } => {

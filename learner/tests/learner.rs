@@ -307,6 +307,32 @@ fn the_shipped_policies_walk_as_their_provenance_says_on_a_few_robots() {
 }
 
 #[test]
+fn set_overrides_reach_the_printed_config_and_a_bad_one_names_its_field() {
+    // An experiment's arm is its base config and one `--set`; `config show` prints what `train` reads.
+    let show = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_thermoloco"))
+            .args(["config", "show", "--preset", "smoke"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let base = show(&[]);
+    let overridden =
+        show(&["--set", "env.thermal.weighting=printed", "--set", "ppo.learning_rate_bounds=[1e-5, 1e-3]"]);
+    assert!(base.status.success() && overridden.status.success(), "{}", String::from_utf8_lossy(&overridden.stderr));
+    let parse =
+        |output: &std::process::Output| TrainConfig::from_toml_str(&String::from_utf8_lossy(&output.stdout)).unwrap();
+    let mut expected = parse(&base);
+    expected.env.thermal.weighting = thermoloco_envs::thermal::ThermalWeighting::Printed;
+    expected.ppo.learning_rate_bounds = [1e-5, 1e-3];
+    assert_eq!(parse(&overridden), expected);
+    let refused = show(&["--set", "ppo.learning_rate_boundz=[1e-5, 1e-3]"]);
+    assert!(!refused.status.success());
+    let message = String::from_utf8_lossy(&refused.stderr);
+    assert!(message.contains("learning_rate_boundz") && message.contains("--set"), "{message}");
+}
+
+#[test]
 fn recorded_actor_inputs_reproduce_the_means_the_actor_acted_with() {
     // PPO's old means and log-probabilities come from the actors' pure-Rust pass on the inputs they
     // saw; the update recomputes them with tch from the recorded inputs. Any difference (a history

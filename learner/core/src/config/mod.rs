@@ -11,6 +11,7 @@ use thermoloco_envs::checks::{at_least_one, layers, positive};
 
 use crate::error::{invalid, CoreError, Result};
 
+mod overrides;
 mod sections;
 
 pub use sections::{
