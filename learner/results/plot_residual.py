@@ -1,6 +1,7 @@
 """Residual-stage curves of a thermoloco run: mean reward per step, track_lin_frac, the hottest
-motor's mean temperature and the residual's RMS action by the hottest motor's temperature (the
-paper's Fig. 9 bins), against iterations; the last three as means of the last 10 iterations.
+motor's mean temperature, the residual's RMS action by the hottest motor's temperature (the
+paper's Fig. 9 bins), the adaptive learning rate and the update's mean KL, against iterations;
+track_lin_frac as the mean of the last 10 iterations.
 
     python plot_residual.py --out residual.png --run NAME=PATH/metrics.jsonl [--run ...]
 """
@@ -19,7 +20,7 @@ BINS = ["below 50 C", "50-60 C", "above 60 C"]
 
 
 def load(path: str) -> dict[str, list]:
-    columns: dict[str, list] = {"iteration": [], "reward": [], "track": [], "hottest": [], "lr": []}
+    columns: dict[str, list] = {"iteration": [], "reward": [], "track": [], "hottest": [], "lr": [], "kl": []}
     columns.update({name: [] for name in BINS})
     for line in open(path):
         row = json.loads(line)
@@ -31,6 +32,7 @@ def load(path: str) -> dict[str, list]:
         columns["track"].append(row["track_lin_frac"])
         columns["hottest"].append(thermal["mean_hottest_c"])
         columns["lr"].append(row["update"]["learning_rate"])
+        columns["kl"].append(row["update"]["kl"])
         for name, value in zip(BINS, thermal["residual_rms_by_hottest"]):
             columns[name].append(float("nan") if value is None else value)
     columns["track"] = trailing_mean(columns["track"])
@@ -43,19 +45,23 @@ def main() -> None:
     parser.add_argument("--run", action="append", required=True, metavar="NAME=PATH")
     parser.add_argument("--title", default="residual stage")
     args = parser.parse_args()
-    figure, axes = plt.subplots(2, 2, figsize=(12, 7), squeeze=False)
+    figure, axes = plt.subplots(2, 3, figsize=(17, 7), squeeze=False)
     for spec in args.run:
         name, path = spec.split("=", 1)
         columns = load(path)
         x = columns["iteration"]
-        axes[0][0].plot(x, columns["reward"], label=name)
-        axes[0][1].plot(x, columns["track"], label=name)
-        axes[1][0].plot(x, columns["hottest"], label=name)
-        for bin_name in BINS:
-            axes[1][1].plot(x, columns[bin_name], label=f"{name}: hottest {bin_name}")
+        colour = axes[0][0].plot(x, columns["reward"], label=name)[0].get_color()
+        axes[0][1].plot(x, columns["track"], label=name, color=colour)
+        axes[1][0].plot(x, columns["hottest"], label=name, color=colour)
+        for bin_name, style in zip(BINS, [":", "--", "-"]):
+            axes[1][1].plot(x, columns[bin_name], style, color=colour, label=f"{name}: hottest {bin_name}")
+        axes[0][2].plot(x, columns["lr"], label=name, color=colour)
+        axes[1][2].plot(x, columns["kl"], label=name, color=colour)
+    axes[0][2].set_yscale("log")
+    axes[1][2].set_yscale("log")
     labels = ["mean reward per step", "track_lin_frac (last 10 iterations)", "hottest motor, mean C",
-              "residual RMS action"]
-    for axis, label in zip([axes[0][0], axes[0][1], axes[1][0], axes[1][1]], labels):
+              "residual RMS action", "learning rate", "update's mean KL"]
+    for axis, label in zip([axes[0][0], axes[0][1], axes[1][0], axes[1][1], axes[0][2], axes[1][2]], labels):
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
     for axis in axes[-1]:
