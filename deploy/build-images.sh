@@ -4,10 +4,14 @@
 # binary loading: without `--features cuda` libtorch_cuda is not linked, but the cu130 wheel's
 # libtorch_cpu itself needs libcudart and libcupti (profiler), so those two come along (see README for
 # the CUDA variant). The actor and evaluator images hold one binary each and no libtorch.
+# The binaries are built with replays (feature `replay`), as `make test-slow` builds them: the
+# cluster's evaluator can record them, and the cluster suites after the slow suites rebuild nothing
+# (a build without the feature would also leave featureless binaries under target/release for the
+# next `cargo test -p thermoloco-tests`, whose replay suite then fails).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/base-image.sh
-cargo build --release --bins
+cargo build --release --bins --features thermoloco-learner/replay
 stage=target/docker
 rm -rf "$stage"
 mkdir -p "$stage/learner/lib" "$stage/actor" "$stage/evaluator"

@@ -152,7 +152,8 @@ pub(crate) struct TrainArgs {
     /// MTP fine-tuning: R_th added, on the paper's nearly flat terrain, no terrain curriculum.
     #[arg(long)]
     mtp_finetune: bool,
-    /// Initialise the networks from this checkpoint folder (fresh optimiser, curriculum and counters).
+    /// Initialise the networks from this checkpoint folder (fresh optimiser, curriculum and counters);
+    /// a nominal one starts an MTP run, with zero weights on the motor temperatures it never saw.
     #[arg(long)]
     init_from: Option<PathBuf>,
     /// Stop after this many iterations (default: the stage's sample budget).

@@ -127,6 +127,42 @@ fn a_run_initialised_from_an_exported_policy_keeps_its_actor_and_learning_rate()
 }
 
 #[test]
+fn an_mtp_run_initialised_from_a_nominal_starts_with_its_weights_and_zero_temperature_weights() {
+    use thermoloco_envs::{ObservationLayout, Stage};
+    use thermoloco_train::widen::first_layer_columns;
+    let source_dir = scratch("mtp-source");
+    let mut source_runner = Runner::new(smoke(source_dir.clone()), None).unwrap();
+    source_runner.learn(1, |_| {}).unwrap();
+    let source = checkpoint::latest(&source_dir).unwrap();
+    let run_dir = scratch("mtp-target");
+    let config = pipeline::stage_config(&smoke(run_dir.clone()), pipeline::StageKind::MtpFinetune);
+    let final_path = pipeline::run_stage(config, Some(&source.path), Some(0), true, |_, _| {}).unwrap();
+    let started = checkpoint::load(&final_path).unwrap();
+    assert_eq!(started.meta.stage, "mtp");
+    let layers = first_layer_columns(&ObservationLayout::new(Stage::Nominal))
+        .into_iter()
+        .zip(first_layer_columns(&ObservationLayout::new(Stage::Mtp)));
+    for ((name, nominal_columns), (_, mtp_columns)) in layers {
+        let (from, to) = (&source.tensors[&format!("net.{name}")], &started.tensors[&format!("net.{name}")]);
+        assert_eq!(to.shape, [from.shape[0], mtp_columns.len()], "{name}");
+        for row in 0..from.shape[0] {
+            for (target, column) in mtp_columns.iter().enumerate() {
+                let value = to.values[row * mtp_columns.len() + target];
+                match nominal_columns.iter().position(|candidate| candidate == column) {
+                    Some(source_index) => assert_eq!(value, from.values[row * nominal_columns.len() + source_index]),
+                    None => assert_eq!((column.block, value), ("motor_temperatures", 0.0), "{name}"),
+                }
+            }
+        }
+    }
+    for name in ["net.actor.0.bias", "net.encoder.2.weight", "net.critic.2.weight", "net.std", "net.prototypes"] {
+        assert_eq!(started.tensors[name].values, source.tensors[name].values, "{name} comes from the nominal");
+    }
+    let _ = std::fs::remove_dir_all(source_dir);
+    let _ = std::fs::remove_dir_all(run_dir);
+}
+
+#[test]
 fn residual_stage_starts_from_the_nominal_behaviour_and_matches_tch() {
     use thermoloco_actor::ResidualPolicy;
     use thermoloco_train::runner::StageNetworks;

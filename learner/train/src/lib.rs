@@ -15,6 +15,7 @@ pub mod ppo;
 pub mod returns;
 pub mod runner;
 pub mod weights;
+pub mod widen;
 
 pub use error::{LearnerError, Result};
 pub use metrics::IterationLog;

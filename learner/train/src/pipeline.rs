@@ -16,7 +16,7 @@ use crate::error::Result;
 use crate::metrics::jsonl::MetricsLog;
 use crate::metrics::{IterationLog, MetricsRecorder};
 use crate::runner::Runner;
-use crate::weights;
+use crate::{weights, widen};
 
 /// The stages a pipeline runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -124,7 +124,9 @@ pub fn run_stage_with(
     let (mut runner, hub) = make_runner(config, resume, rollouts)?;
     if let (Some(path), false) = (init_from, resuming) {
         let source = thermoloco_core::policies::load(path)?;
-        let fresh = weights::initialise_networks(runner.networks.actor_critic(), &source.tensors)?;
+        // A nominal policy starts an MTP run: its first layers gain zero-weight temperature inputs.
+        let tensors = widen::to_layout(&source.tensors, &source.meta.config.env.layout(), &runner.config.env.layout())?;
+        let fresh = weights::initialise_networks(runner.networks.actor_critic(), &tensors)?;
         // A trained policy is fine-tuned from the learning rate it ended with: Adam's first steps
         // with fresh moments move every parameter by about the learning rate, which at the initial
         // 1e-3 undoes a trained actor in one minibatch (measured: track_lin_frac 0.5 -> 0.01).

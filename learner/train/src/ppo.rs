@@ -82,6 +82,17 @@ pub struct EstimatorColumns {
     pub velocity: i64,
 }
 
+impl EstimatorColumns {
+    /// The columns in `layout`'s critic input: the frame after its 3 commands (the base velocity
+    /// follows it), and the base velocity (offset 45 where the critic has no privileged tail).
+    pub fn of(layout: &thermoloco_envs::ObservationLayout) -> Self {
+        Self {
+            privileged_frame: (3, layout.frame_size as i64),
+            velocity: layout.critic_block("base_lin_vel").map(|(offset, _)| offset as i64).unwrap_or(45),
+        }
+    }
+}
+
 /// The PPO learner state: optimisers, learning rate, minibatch shuffling stream.
 pub struct Ppo {
     /// Configuration.

@@ -220,10 +220,7 @@ impl Runner {
         let device = device_of(&config.device)?;
         let iteration = checkpoint.as_ref().map_or(0, |checkpoint| checkpoint.meta.iteration);
         let layout = config.env.layout();
-        let columns = EstimatorColumns {
-            privileged_frame: (3, layout.frame_size as i64),
-            velocity: layout.critic_block("base_lin_vel").map(|(offset, _)| offset as i64).unwrap_or(45),
-        };
+        let columns = EstimatorColumns::of(&layout);
         let context = CurriculumContext {
             num_levels,
             tile_size_m: config.env.terrain.tile_size_m,
