@@ -1,7 +1,8 @@
 """Residual-stage curves of a thermoloco run: mean reward per step, track_lin_frac, the hottest
 motor's mean temperature, the residual's RMS action by the hottest motor's temperature (the
-paper's Fig. 9 bins), the adaptive learning rate and the update's mean KL, against iterations;
-track_lin_frac as the mean of the last 10 iterations.
+paper's Fig. 9 bins), the adaptive learning rate, the update's mean KL and the critic's
+explained variance, against iterations; track_lin_frac as the mean of the last 10 iterations.
+An MTP run has no residual: its RMS panel stays empty.
 
     python plot_residual.py --out residual.png --run NAME=PATH/metrics.jsonl [--run ...]
 """
@@ -20,7 +21,7 @@ BINS = ["below 50 C", "50-60 C", "above 60 C"]
 
 
 def load(path: str) -> dict[str, list]:
-    columns: dict[str, list] = {"iteration": [], "reward": [], "track": [], "hottest": [], "lr": [], "kl": []}
+    columns: dict[str, list] = {"iteration": [], "reward": [], "track": [], "hottest": [], "lr": [], "kl": [], "explained": []}
     columns.update({name: [] for name in BINS})
     for line in open(path):
         row = json.loads(line)
@@ -33,6 +34,7 @@ def load(path: str) -> dict[str, list]:
         columns["hottest"].append(thermal["mean_hottest_c"])
         columns["lr"].append(row["update"]["learning_rate"])
         columns["kl"].append(row["update"]["kl"])
+        columns["explained"].append(row["update"].get("explained_variance", float("nan")))
         for name, value in zip(BINS, thermal["residual_rms_by_hottest"]):
             columns[name].append(float("nan") if value is None else value)
     columns["track"] = trailing_mean(columns["track"])
@@ -45,7 +47,7 @@ def main() -> None:
     parser.add_argument("--run", action="append", required=True, metavar="NAME=PATH")
     parser.add_argument("--title", default="residual stage")
     args = parser.parse_args()
-    figure, axes = plt.subplots(2, 3, figsize=(17, 7), squeeze=False)
+    figure, axes = plt.subplots(2, 4, figsize=(22, 7), squeeze=False)
     for spec in args.run:
         name, path = spec.split("=", 1)
         columns = load(path)
@@ -57,13 +59,16 @@ def main() -> None:
             axes[1][1].plot(x, columns[bin_name], style, color=colour, label=f"{name}: hottest {bin_name}")
         axes[0][2].plot(x, columns["lr"], label=name, color=colour)
         axes[1][2].plot(x, columns["kl"], label=name, color=colour)
+        axes[0][3].plot(x, columns["explained"], label=name, color=colour)
     axes[0][2].set_yscale("log")
     axes[1][2].set_yscale("log")
     labels = ["mean reward per step", "track_lin_frac (last 10 iterations)", "hottest motor, mean C",
-              "residual RMS action", "learning rate", "update's mean KL"]
-    for axis, label in zip([axes[0][0], axes[0][1], axes[1][0], axes[1][1], axes[0][2], axes[1][2]], labels):
+              "residual RMS action", "learning rate", "update's mean KL", "critic's explained variance"]
+    panels = [axes[0][0], axes[0][1], axes[1][0], axes[1][1], axes[0][2], axes[1][2], axes[0][3]]
+    for axis, label in zip(panels, labels):
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
+    axes[1][3].axis("off")
     for axis in axes[-1]:
         axis.set_xlabel("iteration")
     axes[0][0].legend()
