@@ -7,6 +7,7 @@ use tch::nn::Module;
 use tch::{Device, Kind, Tensor};
 use thermoloco_actor::NominalPolicy;
 use thermoloco_core::checkpoint;
+use thermoloco_core::config::ValueNormalisation;
 use thermoloco_train::networks::NominalNetworks;
 use thermoloco_train::{pipeline, Runner, TrainConfig};
 
@@ -57,30 +58,60 @@ fn weights_of(runner: &Runner) -> Vec<(String, Vec<f32>)> {
     all
 }
 
-#[test]
-fn three_plus_three_iterations_resume_bit_identically() {
-    // Straight run: 6 iterations, with the envs rebuilt and reset after iteration 3 exactly as a resume does.
-    let straight_dir = scratch("straight");
-    let mut straight = Runner::new(smoke(straight_dir.clone()), None).unwrap();
+/// Runs 3 + 3 iterations with a resume between against 6 straight ones (envs rebuilt and reset
+/// after iteration 3 exactly as a resume does) and checks both end in the same state.
+fn assert_resume_is_bit_identical(name: &str, configure: impl Fn(&mut TrainConfig)) {
+    let config_in = |run_dir: PathBuf| {
+        let mut config = smoke(run_dir);
+        configure(&mut config);
+        config
+    };
+    let straight_dir = scratch(&format!("{name}-straight"));
+    let mut straight = Runner::new(config_in(straight_dir.clone()), None).unwrap();
     straight.learn(3, |_| {}).unwrap();
     straight.reset_envs().unwrap();
     straight.learn(3, |_| {}).unwrap();
 
-    let resumed_dir = scratch("resumed");
-    let mut first = Runner::new(smoke(resumed_dir.clone()), None).unwrap();
+    let resumed_dir = scratch(&format!("{name}-resumed"));
+    let mut first = Runner::new(config_in(resumed_dir.clone()), None).unwrap();
     first.learn(3, |_| {}).unwrap();
     drop(first);
     let found = checkpoint::latest(&resumed_dir).expect("a checkpoint after 3 iterations");
     assert_eq!(found.meta.iteration, 3);
-    let mut resumed = Runner::new(smoke(resumed_dir.clone()), Some(found)).unwrap();
+    let mut resumed = Runner::new(config_in(resumed_dir.clone()), Some(found)).unwrap();
     resumed.learn(3, |_| {}).unwrap();
 
     assert_eq!(straight.iteration, resumed.iteration);
     assert_eq!(straight.curriculum, resumed.curriculum, "curriculum state differs");
     assert_eq!(straight.ppo.learning_rate, resumed.ppo.learning_rate);
+    assert_eq!(straight.ppo.value_targets, resumed.ppo.value_targets, "value target statistics differ");
     assert!(weights_of(&straight) == weights_of(&resumed), "weights differ after resume");
     let _ = std::fs::remove_dir_all(straight_dir);
     let _ = std::fs::remove_dir_all(resumed_dir);
+}
+
+#[test]
+fn three_plus_three_iterations_resume_bit_identically() {
+    assert_resume_is_bit_identical("raw", |_| {});
+}
+
+#[test]
+fn a_run_with_normalised_value_targets_resumes_bit_identically() {
+    assert_resume_is_bit_identical("normalised", |config| config.ppo.value_normalisation = ValueNormalisation::Always);
+}
+
+#[test]
+fn a_raw_returns_checkpoint_is_not_resumed_with_normalised_value_targets() {
+    let run_dir = scratch("normalise-mismatch");
+    let mut runner = Runner::new(smoke(run_dir.clone()), None).unwrap();
+    runner.learn(1, |_| {}).unwrap();
+    let found = checkpoint::latest(&run_dir).unwrap();
+    assert_eq!(found.meta.value_targets, None, "a raw-returns run keeps no statistics");
+    let mut config = smoke(run_dir.clone());
+    config.ppo.value_normalisation = ValueNormalisation::Always;
+    let error = Runner::new(config, Some(found)).err().expect("refused").to_string();
+    assert!(error.contains("ppo.value_normalisation") && error.contains("raw returns"), "{error}");
+    let _ = std::fs::remove_dir_all(run_dir);
 }
 
 #[test]

@@ -17,6 +17,7 @@ use thermoloco_actor::Tensor as PlainTensor;
 use crate::config::TrainConfig;
 use crate::curriculum::CurriculumState;
 use crate::error::{CoreError, Result};
+use crate::value_targets::ValueTargetStatistics;
 
 /// Everything but the tensors.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -42,6 +43,9 @@ pub struct CheckpointMeta {
     pub policy_adam_steps: i64,
     /// Estimator Adam steps.
     pub estimator_adam_steps: i64,
+    /// Running statistics of the value targets (runs with `ppo.normalise_value_targets` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_targets: Option<ValueTargetStatistics>,
     /// SHA-256 of `weights.safetensors`, hex.
     pub weights_sha256: String,
 }
@@ -185,6 +189,9 @@ pub fn from_parts(path: &Path, meta_bytes: &[u8], weights: &[u8]) -> Result<Chec
     let meta_path = path.join("meta.json");
     let meta: CheckpointMeta =
         serde_json::from_slice(meta_bytes).map_err(|error| bad(&meta_path, format!("bad metadata: {error}")))?;
+    if let Some(statistics) = &meta.value_targets {
+        statistics.validate().map_err(|reason| bad(&meta_path, format!("bad `value_targets`: {reason}")))?;
+    }
     let weights_path = path.join("weights.safetensors");
     let digest = hex(&Sha256::digest(weights));
     if digest != meta.weights_sha256 {

@@ -10,6 +10,7 @@ pub mod error;
 pub mod policies;
 pub mod source;
 pub mod trained;
+pub mod value_targets;
 
 pub use config::TrainConfig;
 pub use error::{invalid, CoreError, Result};

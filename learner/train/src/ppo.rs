@@ -7,6 +7,7 @@ use serde::Serialize;
 use tch::nn::Module;
 use tch::{Kind, Tensor};
 use thermoloco_core::config::{HimConfig, KlMeasure, PpoConfig};
+use thermoloco_core::value_targets::ValueTargetStatistics;
 
 use tch::Device;
 use thermoloco_actor::Rollout;
@@ -39,9 +40,9 @@ pub struct Batch {
     pub old_std: Tensor,
     /// Normalised advantages [B].
     pub advantages: Tensor,
-    /// Returns [B].
+    /// Value targets [B]: the returns, normalised where the critic learns normalised values.
     pub returns: Tensor,
-    /// Values at collection [B].
+    /// Critic outputs at collection [B] (normalised where the targets are).
     pub values: Tensor,
     /// Explained variance of the returns by the values at collection (1 - Var(R - V) / Var(R)).
     pub explained_variance: f64,
@@ -105,6 +106,8 @@ pub struct Ppo {
     pub estimator_optimiser: Adam,
     /// Current learning rate.
     pub learning_rate: f64,
+    /// Running statistics of the value targets (`Some` where the critic learns normalised ones).
+    pub value_targets: Option<ValueTargetStatistics>,
 }
 
 /// The algorithm's state besides its tensors, as a checkpoint keeps it.
@@ -116,20 +119,25 @@ pub struct PpoState {
     pub policy_adam_steps: i64,
     /// Steps of the estimator's Adam.
     pub estimator_adam_steps: i64,
+    /// Running statistics of the value targets, where the critic learns normalised ones.
+    pub value_targets: Option<ValueTargetStatistics>,
 }
 
 impl Ppo {
-    /// Optimisers over the networks' parameters.
-    pub fn new(config: PpoConfig, him: HimConfig, networks: &dyn ActorCritic) -> Self {
+    /// Optimisers over the networks' parameters; fresh value target statistics where the critic
+    /// learns normalised targets (`normalise_value_targets`, `TrainConfig::normalises_value_targets`).
+    pub fn new(config: PpoConfig, him: HimConfig, networks: &dyn ActorCritic, normalise_value_targets: bool) -> Self {
         let (policy, estimator): (Vec<_>, Vec<_>) =
             networks.variables().into_iter().partition(|(name, _)| networks.is_policy_parameter(name));
         let learning_rate = config.learning_rate;
+        let value_targets = normalise_value_targets.then(ValueTargetStatistics::default);
         Self {
             config,
             him,
             policy_optimiser: Adam::new(policy),
             estimator_optimiser: Adam::new(estimator),
             learning_rate,
+            value_targets,
         }
     }
 
@@ -139,6 +147,7 @@ impl Ppo {
             learning_rate: self.learning_rate,
             policy_adam_steps: self.policy_optimiser.steps,
             estimator_adam_steps: self.estimator_optimiser.steps,
+            value_targets: self.value_targets,
         }
     }
 
@@ -147,11 +156,14 @@ impl Ppo {
         self.learning_rate = state.learning_rate;
         self.policy_optimiser.steps = state.policy_adam_steps;
         self.estimator_optimiser.steps = state.estimator_adam_steps;
+        self.value_targets = state.value_targets;
     }
 
     /// The training batch of `rollout` on the networks' device: values from the critic, GAE with
-    /// time-out bootstrapping, advantages normalised over the batch.
-    pub fn batch(&self, networks: &dyn ActorCritic, rollout: &Rollout) -> Batch {
+    /// time-out bootstrapping, advantages normalised over the batch. Where the critic learns
+    /// normalised values, its outputs are de-normalised for GAE, then the statistics take in the
+    /// returns and the targets are normalised by them (Sample Factory's order).
+    pub fn batch(&mut self, networks: &dyn ActorCritic, rollout: &Rollout) -> Batch {
         let device = networks.std().device();
         let count = (rollout.steps * rollout.envs) as i64;
         let critic_size = (rollout.critic.len() / count as usize) as i64;
@@ -163,10 +175,17 @@ impl Ppo {
                 Vec::<f32>::try_from(networks.value(observations).to_device(Device::Cpu)).expect("float values")
             })
         };
-        let values = values_of(&critic);
-        let last_values = values_of(&to_tensor(&rollout.last_critic, critic_size));
-        let timeout_values = values_of(&next_critic);
-        let (mut advantages, returns) = returns::gae(&GaeInputs {
+        let in_reward_units = |mut outputs: Vec<f32>| {
+            if let Some(statistics) = &self.value_targets {
+                statistics.denormalise(&mut outputs);
+            }
+            outputs
+        };
+        let outputs = values_of(&critic);
+        let values = in_reward_units(outputs.clone());
+        let last_values = in_reward_units(values_of(&to_tensor(&rollout.last_critic, critic_size)));
+        let timeout_values = in_reward_units(values_of(&next_critic));
+        let (mut advantages, mut returns) = returns::gae(&GaeInputs {
             rewards: &rollout.rewards,
             values: &values,
             dones: &rollout.dones,
@@ -179,6 +198,11 @@ impl Ppo {
             lambda: self.config.lambda,
         });
         returns::normalise(&mut advantages);
+        let explained_variance = explained_variance(&values, &returns);
+        if let Some(statistics) = self.value_targets.as_mut() {
+            statistics.update(&returns);
+            statistics.normalise(&mut returns);
+        }
         let history_size = (rollout.histories.len() / count as usize) as i64;
         let joints = NUM_JOINTS as i64;
         let batch = Batch {
@@ -191,8 +215,8 @@ impl Ppo {
             old_std: Tensor::from_slice(&rollout.std).to_device(device),
             advantages: Tensor::from_slice(&advantages).to_device(device),
             returns: Tensor::from_slice(&returns).to_device(device),
-            values: Tensor::from_slice(&values).to_device(device),
-            explained_variance: explained_variance(&values, &returns),
+            values: Tensor::from_slice(&outputs).to_device(device),
+            explained_variance,
         };
         debug_assert_eq!(batch.actions.size()[0], count);
         debug_assert_eq!(batch.histories.size()[0], count);
@@ -357,33 +381,4 @@ impl Ppo {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Runs one update of `minibatches` x 1 epoch on a random nominal batch and returns the final rate.
-    fn update_with_step_kl(desired_kl: f64) -> (f64, UpdateStats) {
-        use rand::SeedableRng;
-        let config = thermoloco_core::TrainConfig::default();
-        let sizes = crate::bench::sizes(&config);
-        let networks = NominalNetworks::new(sizes.clone(), 1.0, Device::Cpu);
-        let ppo_config =
-            PpoConfig { epochs: 1, minibatches: 3, desired_kl, kl_measure: KlMeasure::Step, ..PpoConfig::default() };
-        let mut ppo = Ppo::new(ppo_config, config.him.clone(), &networks);
-        let batch = crate::bench::synthetic_batch(96, &sizes);
-        let columns = EstimatorColumns { privileged_frame: (3, sizes.policy.frame_size as i64), velocity: 45 };
-        let stats = ppo.update(&networks, &batch, columns, &mut ChaCha8Rng::seed_from_u64(0));
-        (ppo.learning_rate, stats)
-    }
-
-    #[test]
-    fn the_step_kl_sets_the_rate_after_each_minibatch() {
-        // Every real step moves the policy (KL > 2e-12): three minibatches divide 1e-3 by 1.5 three times.
-        let (rate, stats) = update_with_step_kl(1e-12);
-        assert!((rate - 1e-3 / 1.5f64.powi(3)).abs() < 1e-12, "{rate}");
-        let step_kl = stats.step_kl.expect("measured");
-        assert!(step_kl > 0.0 && step_kl.is_finite(), "{step_kl}");
-        // No step moves it by a KL of 500: the rate grows 1.5x per minibatch.
-        let (rate, _) = update_with_step_kl(1e3);
-        assert!((rate - 1e-3 * 1.5f64.powi(3)).abs() < 1e-12, "{rate}");
-    }
-}
+mod tests;

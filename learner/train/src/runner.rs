@@ -164,6 +164,28 @@ fn build_networks(
 }
 
 /// Seed of the envs built at `iteration` (envs are rebuilt and reset at a resume; see README).
+/// The value target statistics a resumed run continues from: the checkpoint's, which must exist
+/// exactly when this stage normalises the targets (its critic predicts in those units).
+fn resumed_value_targets(
+    config: &TrainConfig,
+    checkpoint: &Checkpoint,
+) -> Result<Option<thermoloco_core::value_targets::ValueTargetStatistics>> {
+    let path = checkpoint.path.display();
+    match (config.normalises_value_targets(), checkpoint.meta.value_targets) {
+        (true, None) => Err(invalid(
+            "ppo.value_normalisation",
+            format!(
+                "the checkpoint {path} was trained on raw returns (no value target statistics); resume it with `never`"
+            ),
+        )),
+        (false, Some(_)) => Err(invalid(
+            "ppo.value_normalisation",
+            format!("the checkpoint {path} has a critic of normalised values; resume it with `always`"),
+        )),
+        (_, statistics) => Ok(statistics),
+    }
+}
+
 fn env_seed(config: &TrainConfig, iteration: usize) -> u64 {
     config.seed.wrapping_mul(ENV_SEED_STRIDE).wrapping_add(iteration as u64)
 }
@@ -237,7 +259,12 @@ impl Runner {
             steps_since_command_update: 0,
         };
         let networks = build_networks(&config, &layout, device, checkpoint.as_ref())?;
-        let mut ppo = Ppo::new(config.ppo.clone(), config.him.clone(), networks.actor_critic());
+        let mut ppo = Ppo::new(
+            config.ppo.clone(),
+            config.him.clone(),
+            networks.actor_critic(),
+            config.normalises_value_targets(),
+        );
         let (mut samples, mut wall_time_s) = (0, 0.0);
         if let Some(checkpoint) = checkpoint {
             weights::restore(networks.actor_critic(), &mut ppo, &checkpoint.tensors)?;
@@ -246,6 +273,7 @@ impl Runner {
                 learning_rate: meta.learning_rate,
                 policy_adam_steps: meta.policy_adam_steps,
                 estimator_adam_steps: meta.estimator_adam_steps,
+                value_targets: resumed_value_targets(&config, &checkpoint)?,
             });
             curriculum = meta.curriculum.clone();
             samples = meta.samples;
@@ -395,6 +423,7 @@ impl Runner {
             learning_rate: state.learning_rate,
             policy_adam_steps: state.policy_adam_steps,
             estimator_adam_steps: state.estimator_adam_steps,
+            value_targets: state.value_targets,
             weights_sha256: String::new(),
         };
         let mut tensors = weights::collect(self.networks.actor_critic(), &self.ppo);

@@ -16,6 +16,7 @@ mod sections;
 
 pub use sections::{
     BudgetConfig, CurriculumConfig, HimConfig, KlMeasure, NetworkConfig, PpoConfig, RemoteConfig, ResidualConfig,
+    ValueNormalisation,
 };
 
 /// Memory a run needs besides the networks (`thermoloco config check`).
@@ -241,6 +242,17 @@ impl TrainConfig {
         samples.div_ceil(self.samples_per_iteration()) as usize
     }
 
+    /// Whether this stage's critic learns normalised value targets (`ppo.value_normalisation`).
+    pub fn normalises_value_targets(&self) -> bool {
+        let thermal_reward =
+            self.env.stage == Stage::Residual || (self.env.stage == Stage::Mtp && self.env.thermal.reward_in_mtp);
+        match self.ppo.value_normalisation {
+            ValueNormalisation::Never => false,
+            ValueNormalisation::ThermalReward => thermal_reward,
+            ValueNormalisation::Always => true,
+        }
+    }
+
     /// Memory the run needs besides the networks: one iteration's rollout storage and the envs.
     pub fn memory_estimate(&self) -> MemoryEstimate {
         let layout = self.env.layout();
@@ -295,6 +307,29 @@ mod tests {
         let paper = TrainConfig::paper();
         assert_eq!(paper.nominal_iterations(), 6000);
         assert_eq!(paper.samples_per_iteration(), 4096 * 100);
+    }
+
+    #[test]
+    fn value_targets_are_normalised_in_the_stages_the_setting_names() {
+        // (stage, R_th in the MTP reward) -> normalised under never / thermal_reward / always.
+        let cases = [
+            (Stage::Nominal, false, [false, false, true]),
+            (Stage::Residual, false, [false, true, true]),
+            (Stage::Mtp, false, [false, false, true]),
+            (Stage::Mtp, true, [false, true, true]),
+        ];
+        let settings = [ValueNormalisation::Never, ValueNormalisation::ThermalReward, ValueNormalisation::Always];
+        for (stage, reward_in_mtp, expected) in cases {
+            for (setting, normalised) in settings.into_iter().zip(expected) {
+                let mut config = TrainConfig::smoke();
+                (config.env.stage, config.env.thermal.reward_in_mtp) = (stage, reward_in_mtp);
+                config.ppo.value_normalisation = setting;
+                assert_eq!(config.normalises_value_targets(), normalised, "{stage:?} {reward_in_mtp} {setting:?}");
+            }
+        }
+        let text = TrainConfig::smoke().to_toml_string().unwrap().replace("\"thermal_reward\"", "\"sometimes\"");
+        let error = TrainConfig::from_toml_str(&text).unwrap_err().to_string();
+        assert!(error.contains("sometimes"), "{error}");
     }
 
     #[test]

@@ -107,6 +107,11 @@ pub struct PpoConfig {
     pub initial_std: f64,
     /// Clip the value loss like the surrogate.
     pub clipped_value_loss: bool,
+    /// Which stages' critics learn returns normalised by their running mean and std (rl_games'
+    /// `normalize_value`, Sample Factory's `normalize_returns`) rather than raw returns (rsl_rl):
+    /// `thermal_reward` (those whose reward has R_th: the residual and the MTP fine-tuning),
+    /// `always` or `never`.
+    pub value_normalisation: ValueNormalisation,
 }
 
 impl Default for PpoConfig {
@@ -128,8 +133,23 @@ impl Default for PpoConfig {
             max_grad_norm: 1.0,
             initial_std: 1.0,
             clipped_value_loss: true,
+            value_normalisation: ValueNormalisation::ThermalReward,
         }
     }
+}
+
+/// Where the critic learns normalised value targets.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ValueNormalisation {
+    /// Raw returns in every stage (rsl_rl).
+    Never,
+    /// Normalised in the stages whose reward has R_th (returns in the hundreds; RESULTS.md,
+    /// section 11), raw in the others.
+    #[default]
+    ThermalReward,
+    /// Normalised in every stage.
+    Always,
 }
 
 /// The KL the adaptive learning rate is set from, per minibatch.

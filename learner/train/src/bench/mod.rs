@@ -82,7 +82,7 @@ fn time_update(config: &TrainConfig, batch: &Batch, sizes: &NetworkSizes, estima
     him.enabled = estimator;
     let mut ppo_config = config.ppo.clone();
     ppo_config.adaptive_learning_rate = false;
-    let mut ppo = Ppo::new(ppo_config, him, &networks);
+    let mut ppo = Ppo::new(ppo_config, him, &networks, false);
     let columns = EstimatorColumns { privileged_frame: (3, sizes.policy.frame_size as i64), velocity: 45 };
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let started = Instant::now();
