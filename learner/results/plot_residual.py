@@ -56,6 +56,8 @@ def main() -> None:
         axes[0][1].plot(x, columns["track"], label=name, color=colour)
         axes[1][0].plot(x, columns["hottest"], label=name, color=colour)
         for bin_name, style in zip(BINS, [":", "--", "-"]):
+            if all(value != value for value in columns[bin_name]):
+                continue  # no residual (an MTP run): no line, no legend entry
             axes[1][1].plot(x, columns[bin_name], style, color=colour, label=f"{name}: hottest {bin_name}")
         axes[0][2].plot(x, columns["lr"], label=name, color=colour)
         axes[1][2].plot(x, columns["kl"], label=name, color=colour)
