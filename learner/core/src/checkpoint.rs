@@ -43,7 +43,7 @@ pub struct CheckpointMeta {
     pub policy_adam_steps: i64,
     /// Estimator Adam steps.
     pub estimator_adam_steps: i64,
-    /// Running statistics of the value targets (runs with `ppo.normalise_value_targets` only).
+    /// Running statistics of the value targets (stages whose critic learns normalised targets only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value_targets: Option<ValueTargetStatistics>,
     /// SHA-256 of `weights.safetensors`, hex.
