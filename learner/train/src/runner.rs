@@ -163,7 +163,6 @@ fn build_networks(
     Ok(StageNetworks::Residual { frozen, frozen_tensors, networks })
 }
 
-/// Seed of the envs built at `iteration` (envs are rebuilt and reset at a resume; see README).
 /// The value target statistics a resumed run continues from: the checkpoint's, which must exist
 /// exactly when this stage normalises the targets (its critic predicts in those units).
 fn resumed_value_targets(
@@ -186,6 +185,7 @@ fn resumed_value_targets(
     }
 }
 
+/// Seed of the envs built at `iteration` (envs are rebuilt and reset at a resume; see README).
 fn env_seed(config: &TrainConfig, iteration: usize) -> u64 {
     config.seed.wrapping_mul(ENV_SEED_STRIDE).wrapping_add(iteration as u64)
 }
