@@ -1,7 +1,7 @@
 """Residual-stage curves of a thermoloco run: mean reward per step, track_lin_frac, the hottest
 motor's mean temperature, the residual's RMS action by the hottest motor's temperature (the
-paper's Fig. 9 bins), the adaptive learning rate, the update's mean KL and the critic's
-explained variance, against iterations; track_lin_frac as the mean of the last 10 iterations.
+paper's Fig. 9 bins), the adaptive learning rate, the update's mean KL, the critic's explained
+variance and the policy's action std, against iterations; track_lin_frac as the mean of the last 10 iterations.
 An MTP run has no residual: its RMS panel stays empty.
 
     python plot_residual.py --out residual.png --run NAME=PATH/metrics.jsonl [--run ...]
@@ -21,7 +21,7 @@ BINS = ["below 50 C", "50-60 C", "above 60 C"]
 
 
 def load(path: str) -> dict[str, list]:
-    columns: dict[str, list] = {"iteration": [], "reward": [], "track": [], "hottest": [], "lr": [], "kl": [], "explained": []}
+    columns: dict[str, list] = {"iteration": [], "reward": [], "track": [], "hottest": [], "lr": [], "kl": [], "explained": [], "std": []}
     columns.update({name: [] for name in BINS})
     for line in open(path):
         row = json.loads(line)
@@ -35,6 +35,7 @@ def load(path: str) -> dict[str, list]:
         columns["lr"].append(row["update"]["learning_rate"])
         columns["kl"].append(row["update"]["kl"])
         columns["explained"].append(row["update"].get("explained_variance", float("nan")))
+        columns["std"].append(row.get("action_std", float("nan")))
         for name, value in zip(BINS, thermal["residual_rms_by_hottest"]):
             columns[name].append(float("nan") if value is None else value)
     columns["track"] = trailing_mean(columns["track"])
@@ -62,15 +63,16 @@ def main() -> None:
         axes[0][2].plot(x, columns["lr"], label=name, color=colour)
         axes[1][2].plot(x, columns["kl"], label=name, color=colour)
         axes[0][3].plot(x, columns["explained"], label=name, color=colour)
+        axes[1][3].plot(x, columns["std"], label=name, color=colour)
     axes[0][2].set_yscale("log")
     axes[1][2].set_yscale("log")
     labels = ["mean reward per step", "track_lin_frac (last 10 iterations)", "hottest motor, mean C",
-              "residual RMS action", "learning rate", "update's mean KL", "critic's explained variance"]
-    panels = [axes[0][0], axes[0][1], axes[1][0], axes[1][1], axes[0][2], axes[1][2], axes[0][3]]
+              "residual RMS action", "learning rate", "update's mean KL", "critic's explained variance",
+              "action std (the residual's, in the residual stage)"]
+    panels = [axes[0][0], axes[0][1], axes[1][0], axes[1][1], axes[0][2], axes[1][2], axes[0][3], axes[1][3]]
     for axis, label in zip(panels, labels):
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
-    axes[1][3].axis("off")
     for axis in axes[-1]:
         axis.set_xlabel("iteration")
     axes[0][0].legend()
