@@ -1,7 +1,8 @@
 """Residual-stage curves of a thermoloco run: mean reward per step, track_lin_frac, the hottest
 motor's mean temperature, the residual's RMS action by the hottest motor's temperature (the
 paper's Fig. 9 bins), the adaptive learning rate, the update's mean KL, the critic's explained
-variance and the policy's action std, against iterations; track_lin_frac as the mean of the last 10 iterations.
+variance and the policy's action std, against iterations; track_lin_frac as the mean of the last
+10 iterations.
 An MTP run has no residual: its RMS panel stays empty.
 
     python plot_residual.py --out residual.png --run NAME=PATH/metrics.jsonl [--run ...]
