@@ -260,7 +260,7 @@ impl Runner {
         };
         let networks = build_networks(&config, &layout, device, checkpoint.as_ref())?;
         let mut ppo = Ppo::new(
-            config.ppo.clone(),
+            config.stage_ppo(),
             config.him.clone(),
             networks.actor_critic(),
             config.normalises_value_targets(),

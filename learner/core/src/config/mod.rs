@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use thermoloco_envs::terrain::TerrainKind;
 use thermoloco_envs::{EnvConfig, Stage};
 
-use thermoloco_envs::checks::{at_least_one, layers, positive};
+use thermoloco_envs::checks::{at_least_one, layers, non_negative, positive};
 
 use crate::error::{invalid, CoreError, Result};
 
@@ -253,6 +253,15 @@ impl TrainConfig {
         }
     }
 
+    /// PPO's settings for this stage: `ppo`, with the residual stage's own entropy coefficient.
+    pub fn stage_ppo(&self) -> PpoConfig {
+        let mut ppo = self.ppo.clone();
+        if self.env.stage == Stage::Residual {
+            ppo.entropy_coefficient = self.residual.entropy_coefficient;
+        }
+        ppo
+    }
+
     /// Memory the run needs besides the networks: one iteration's rollout storage and the envs.
     pub fn memory_estimate(&self) -> MemoryEstimate {
         let layout = self.env.layout();
@@ -271,6 +280,7 @@ impl TrainConfig {
         if self.env.stage == Stage::Residual {
             positive("residual.initial_std", self.residual.initial_std)?;
             layers("residual.actor_hidden", &self.residual.actor_hidden)?;
+            non_negative("residual.entropy_coefficient", self.residual.entropy_coefficient)?;
         }
         self.ppo.validate()?;
         if self.samples_per_iteration() < self.ppo.minibatches as u64 {
@@ -410,5 +420,24 @@ mod tests {
         residual.residual.actor_hidden.clear();
         let error = residual.validate().unwrap_err().to_string();
         assert!(error.contains("`residual.actor_hidden`"), "{error}");
+        residual.residual.actor_hidden = vec![8];
+        residual.residual.entropy_coefficient = -0.01;
+        let error = residual.validate().unwrap_err().to_string();
+        assert!(error.contains("`residual.entropy_coefficient`"), "{error}");
+    }
+
+    #[test]
+    fn only_the_residual_stage_trains_without_the_entropy_bonus_by_default() {
+        let mut config = TrainConfig::from_toml_str("[ppo]\nentropy_coefficient = 0.02\n").unwrap();
+        for (stage, expected) in [(Stage::Nominal, 0.02), (Stage::Mtp, 0.02), (Stage::Residual, 0.0)] {
+            config.env.stage = stage;
+            assert_eq!(config.stage_ppo().entropy_coefficient, expected, "{stage:?}");
+            assert_eq!(config.stage_ppo(), PpoConfig { entropy_coefficient: expected, ..config.ppo.clone() });
+        }
+        assert_eq!(TrainConfig::laptop().ppo.entropy_coefficient, 0.01, "rsl_rl's bonus in the other stages");
+        let config =
+            TrainConfig::from_toml_str("[env]\nstage = \"residual\"\n[residual]\nentropy_coefficient = 0.01\n")
+                .unwrap();
+        assert_eq!(config.stage_ppo().entropy_coefficient, 0.01);
     }
 }

@@ -99,7 +99,8 @@ pub struct PpoConfig {
     pub clip: f64,
     /// Value loss coefficient (1.0).
     pub value_coefficient: f64,
-    /// Entropy coefficient (0.01).
+    /// Entropy coefficient of the nominal and MTP stages (0.01; the residual stage's is
+    /// `residual.entropy_coefficient`).
     pub entropy_coefficient: f64,
     /// Global grad-norm clip of the policy (1.0).
     pub max_grad_norm: f64,
@@ -316,11 +317,20 @@ pub struct ResidualConfig {
     pub actor_hidden: Vec<usize>,
     /// Envs in the residual stage, if different from `env.num_envs` (paper: 16384).
     pub num_envs: Option<usize>,
+    /// Entropy coefficient of the residual stage, in place of `ppo.entropy_coefficient` (0: under
+    /// rsl_rl's 0.01 the residual's std grew until the robot stood still; RESULTS.md, section 13).
+    pub entropy_coefficient: f64,
 }
 
 impl Default for ResidualConfig {
     fn default() -> Self {
-        Self { nominal_checkpoint: None, initial_std: 0.15, actor_hidden: vec![512, 256, 128], num_envs: None }
+        Self {
+            nominal_checkpoint: None,
+            initial_std: 0.15,
+            actor_hidden: vec![512, 256, 128],
+            num_envs: None,
+            entropy_coefficient: 0.0,
+        }
     }
 }
 
