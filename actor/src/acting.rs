@@ -31,6 +31,24 @@ pub fn is_acting_variable(name: &str) -> bool {
     name.starts_with("actor.") || name.starts_with("encoder.") || name == "std"
 }
 
+/// Whether a residual network variable (unprefixed) belongs to the acting policy: the residual actor
+/// and its std, not the residual critic.
+pub fn is_residual_acting_variable(name: &str) -> bool {
+    name.starts_with("residual.") || name == "residual_std"
+}
+
+/// Whether a prefixed checkpoint tensor belongs to the acting policy of a checkpoint of `stage`: the
+/// nominal's (or MTP's) actor, encoder and std; in stage 2 the frozen nominal's and the residual's.
+pub fn is_acting_tensor(stage: Stage, prefixed: &str) -> bool {
+    if let Some(name) = prefixed.strip_prefix(NET_PREFIX) {
+        return match stage {
+            Stage::Residual => is_residual_acting_variable(name),
+            Stage::Nominal | Stage::Mtp => is_acting_variable(name),
+        };
+    }
+    stage == Stage::Residual && prefixed.strip_prefix(FROZEN_PREFIX).is_some_and(is_acting_variable)
+}
+
 /// The acting part of a nominal checkpoint's `net.` tensors, unprefixed (what stage 2 freezes).
 pub fn acting_tensors(tensors: &NamedTensors) -> NamedTensors {
     with_prefix(tensors, NET_PREFIX).into_iter().filter(|(name, _)| is_acting_variable(name)).collect()

@@ -102,7 +102,8 @@ fn local_catalog(policies: &[String]) -> anyhow::Result<Catalog> {
         }
         let path = Path::new(name);
         if !path.join("meta.json").is_file() {
-            bail!("--policy `{name}` is neither a shipped policy (default, nlp) nor a checkpoint folder");
+            let shipped: Vec<&str> = thermoloco_core::policies::names().collect();
+            bail!("--policy `{name}` is neither a shipped policy ({}) nor a checkpoint folder", shipped.join(", "));
         }
         catalog = catalog.with_folder(name, path);
     }

@@ -77,11 +77,11 @@ enum Command {
         #[command(subcommand)]
         command: cli_eval::EvalCommand,
     },
-    /// Writes the acting part of a nominal or MTP checkpoint (actor, encoder, std): as a small
-    /// checkpoint folder (safetensors, the form shipped in learner/policies/), or as an ONNX model
-    /// with the metadata a deploy script needs (policy.onnx, policy.json, check.json).
+    /// Writes the acting part of a checkpoint (actor, encoder, std; a residual's with its frozen
+    /// nominal): as a small checkpoint folder (safetensors, the form shipped in learner/policies/), or
+    /// as an ONNX model with the metadata a deploy script needs (policy.onnx, policy.json, check.json).
     Export {
-        /// Checkpoint folder or shipped name (`default`, `nlp`).
+        /// Checkpoint folder or shipped name (`default`, `nlp`, `ours`).
         #[arg(long)]
         policy: PathBuf,
         /// Output folder.

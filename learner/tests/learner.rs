@@ -343,10 +343,11 @@ fn the_pipeline_runs_every_stage_and_resumes_where_it_stopped() {
 fn the_shipped_policies_walk_as_their_provenance_says_on_a_few_robots() {
     // On 64 robots (RESULTS.md, section 9) `nlp` passes the walking check; `default` tracks the
     // forward speed (error 0.089 m/s) but turns at 0.078 rad/s, above the check's 0.05 rad/s yaw
-    // bound, so it does not pass. Their speed error and yaw rate are mostly a steady bias, so two
-    // robots show the same, and a regression in the envs, the observation layout or the actor's
-    // forward pass shows up here.
-    for (policy, passes_yaw_bound) in [("default", false), ("nlp", true)] {
+    // bound, so it does not pass; `ours` (the residual on the joint-loss nominal, section 14) passes
+    // (2 robots: error 0.086 m/s, yaw rate 0.022 rad/s). Their speed error and yaw rate are mostly a
+    // steady bias, so two robots show the same, and a regression in the envs, the observation layout
+    // or the actor's forward pass (the residual's on its frozen nominal too) shows up here.
+    for (policy, passes_yaw_bound) in [("default", false), ("nlp", true), ("ours", true)] {
         let dir = scratch(&format!("{policy}-walk"));
         std::fs::create_dir_all(&dir).unwrap();
         let json = dir.join("walk.json");

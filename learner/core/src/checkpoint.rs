@@ -11,8 +11,9 @@ use std::path::{Path, PathBuf};
 use safetensors::tensor::{Dtype, TensorView};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
-use thermoloco_actor::acting::{self, NET_PREFIX};
+use thermoloco_actor::acting;
 use thermoloco_actor::Tensor as PlainTensor;
+use thermoloco_envs::Stage;
 
 use crate::config::TrainConfig;
 use crate::curriculum::CurriculumState;
@@ -204,19 +205,24 @@ pub fn from_parts(path: &Path, meta_bytes: &[u8], weights: &[u8]) -> Result<Chec
     Ok(Checkpoint { path: path.to_path_buf(), meta, tensors })
 }
 
-/// Writes the acting part of a nominal checkpoint (actor, encoder, std; no critic, estimator
-/// training heads or optimiser moments) to `out` as a checkpoint folder that `load` reads: what is
-/// shipped as a default policy.
+/// Writes the acting part of a checkpoint of any stage to `out` as a checkpoint folder that `load`
+/// reads: what is shipped as a policy. A nominal or MTP checkpoint keeps its actor, encoder and std; a
+/// residual one its frozen nominal and the residual actor and std. Critics, estimator training heads
+/// and optimiser moments are dropped.
 pub fn export_policy(source: &Checkpoint, out: &Path) -> Result<PathBuf> {
-    let keep = |name: &str| name.strip_prefix(NET_PREFIX).is_some_and(acting::is_acting_variable);
+    let stage = source.meta.config.env.stage;
     let tensors: BTreeMap<String, PlainTensor> = source
         .tensors
         .iter()
-        .filter(|(name, _)| keep(name))
+        .filter(|(name, _)| acting::is_acting_tensor(stage, name))
         .map(|(name, tensor)| (name.clone(), tensor.clone()))
         .collect();
-    if !tensors.keys().any(|name| name.strip_prefix(NET_PREFIX).is_some_and(|name| name.starts_with("actor."))) {
-        return Err(bad(&source.path, "no actor tensors: not a nominal checkpoint"));
+    let actor_prefix = match stage {
+        Stage::Residual => "net.residual.",
+        Stage::Nominal | Stage::Mtp => "net.actor.",
+    };
+    if !tensors.keys().any(|name| name.starts_with(actor_prefix)) {
+        return Err(bad(&source.path, format!("no {actor_prefix} tensors: not a {} checkpoint", stage.name())));
     }
     fs::create_dir_all(out).map_err(io_error(out))?;
     let weights = to_safetensors(&tensors)?;

@@ -13,6 +13,9 @@ pub const DEFAULT: &str = "default";
 /// The name that stands for the shipped terrain nominal policy (NLP), which `--nominal nlp` freezes for stage 2.
 pub const NLP: &str = "nlp";
 
+/// The name that stands for the shipped thermal residual policy (Ours), which carries its frozen nominal.
+pub const OURS: &str = "ours";
+
 /// One policy embedded in the binary.
 struct ShippedPolicy {
     /// The name that stands for it in place of a checkpoint path.
@@ -27,24 +30,23 @@ struct ShippedPolicy {
     provenance: &'static str,
 }
 
-/// Every shipped policy: the flat default (learner/policies/default/PROVENANCE.md) and the terrain
-/// nominal (learner/policies/nlp/PROVENANCE.md).
-const SHIPPED: [ShippedPolicy; 2] = [
-    ShippedPolicy {
-        name: DEFAULT,
-        folder: "learner/policies/default",
-        meta: include_bytes!("../../policies/default/meta.json"),
-        weights: include_bytes!("../../policies/default/weights.safetensors"),
-        provenance: include_str!("../../policies/default/PROVENANCE.md"),
-    },
-    ShippedPolicy {
-        name: NLP,
-        folder: "learner/policies/nlp",
-        meta: include_bytes!("../../policies/nlp/meta.json"),
-        weights: include_bytes!("../../policies/nlp/weights.safetensors"),
-        provenance: include_str!("../../policies/nlp/PROVENANCE.md"),
-    },
-];
+/// The shipped policy of `learner/policies/<folder>/`, embedded under `name`.
+macro_rules! shipped {
+    ($name:expr, $folder:literal) => {
+        ShippedPolicy {
+            name: $name,
+            folder: concat!("learner/policies/", $folder),
+            meta: include_bytes!(concat!("../../policies/", $folder, "/meta.json")),
+            weights: include_bytes!(concat!("../../policies/", $folder, "/weights.safetensors")),
+            provenance: include_str!(concat!("../../policies/", $folder, "/PROVENANCE.md")),
+        }
+    };
+}
+
+/// Every shipped policy: the flat default (learner/policies/default/PROVENANCE.md), the terrain
+/// nominal (learner/policies/nlp/PROVENANCE.md) and the residual on the joint-loss nominal
+/// (learner/policies/ours/PROVENANCE.md).
+const SHIPPED: [ShippedPolicy; 3] = [shipped!(DEFAULT, "default"), shipped!(NLP, "nlp"), shipped!(OURS, "ours")];
 
 /// The names of every shipped policy.
 pub fn names() -> impl Iterator<Item = &'static str> {
@@ -56,7 +58,7 @@ pub fn provenance(name: &str) -> Option<&'static str> {
     SHIPPED.iter().find(|shipped| shipped.name == name).map(|shipped| shipped.provenance)
 }
 
-/// Loads `path`, or the embedded policy when `path` is one of the shipped names (`default`, `nlp`).
+/// Loads `path`, or the embedded policy when `path` is one of the shipped names (`default`, `nlp`, `ours`).
 pub fn load(path: &Path) -> Result<Checkpoint> {
     if let Some(shipped) = SHIPPED.iter().find(|shipped| path == Path::new(shipped.name)) {
         return checkpoint::from_parts(Path::new(shipped.folder), shipped.meta, shipped.weights);
@@ -76,6 +78,13 @@ mod tests {
             assert!(policy.tensors.contains_key("net.encoder.0.weight"), "{name}");
             assert!(policy.tensors.keys().all(|tensor| !tensor.starts_with("net.critic.")), "{name}");
         }
+        let ours = load(Path::new(OURS)).unwrap();
+        assert_eq!(ours.meta.config.env.stage, thermoloco_envs::Stage::Residual);
+        for kept in ["net.residual_std", "frozen.std", "frozen.encoder.0.weight", "net.residual.0.weight"] {
+            assert!(ours.tensors.contains_key(kept), "{kept}");
+        }
+        assert!(ours.tensors.keys().all(|tensor| !tensor.starts_with("net.residual_critic.")));
+        assert!(ours.tensors.keys().all(|tensor| !tensor.starts_with("adam.")));
     }
 
     #[test]
