@@ -223,7 +223,7 @@ impl ResidualNetworks {
         self.vs
             .variables()
             .into_iter()
-            .filter(|(name, _)| name.starts_with("residual.") || name == "residual_std")
+            .filter(|(name, _)| thermoloco_actor::acting::is_residual_acting_variable(name))
             .map(|(name, tensor)| (name, to_plain(&tensor)))
             .collect()
     }
