@@ -344,15 +344,19 @@ fn the_shipped_policies_walk_as_their_provenance_says_on_a_few_robots() {
     // On 64 robots (RESULTS.md, section 9) `nlp` passes the walking check; `default` tracks the
     // forward speed (error 0.089 m/s) but turns at 0.078 rad/s, above the check's 0.05 rad/s yaw
     // bound, so it does not pass; `ours` (the residual on the joint-loss nominal, section 14) passes
-    // (2 robots: error 0.086 m/s, yaw rate 0.022 rad/s). Their speed error and yaw rate are mostly a
-    // steady bias, so two robots show the same, and a regression in the envs, the observation layout
-    // or the actor's forward pass (the residual's on its frozen nominal too) shows up here.
-    for (policy, passes_yaw_bound) in [("default", false), ("nlp", true), ("ours", true)] {
+    // (2 robots: error 0.086 m/s, yaw rate 0.022 rad/s); `mtp`, which observes temperature, walks
+    // and passes from 58 C (error 0.042 m/s, yaw rate 0.037 rad/s; from 30 C it walks at 0.23 m/s,
+    // section 16). Their speed error and yaw rate are mostly a steady bias, so two robots show the
+    // same, and a regression in the envs, the observation layout (the MTP's temperatures too) or the
+    // actor's forward pass (the residual's on its frozen nominal too) shows up here.
+    for (policy, motor_c, passes_yaw_bound) in
+        [("default", "30", false), ("nlp", "30", true), ("ours", "30", true), ("mtp", "58", true)]
+    {
         let dir = scratch(&format!("{policy}-walk"));
         std::fs::create_dir_all(&dir).unwrap();
         let json = dir.join("walk.json");
         let output = std::process::Command::new(env!("CARGO_BIN_EXE_thermoloco"))
-            .args(["eval", "walk", "--policy", policy, "--robots", "2", "--json"])
+            .args(["eval", "walk", "--policy", policy, "--robots", "2", "--motor-c", motor_c, "--json"])
             .arg(&json)
             .arg("--out")
             .arg(dir.join("results"))

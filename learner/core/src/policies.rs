@@ -16,6 +16,9 @@ pub const NLP: &str = "nlp";
 /// The name that stands for the shipped thermal residual policy (Ours), which carries its frozen nominal.
 pub const OURS: &str = "ours";
 
+/// The name that stands for the shipped single thermal policy (the paper's MTP baseline), which observes temperature.
+pub const MTP: &str = "mtp";
+
 /// One policy embedded in the binary.
 struct ShippedPolicy {
     /// The name that stands for it in place of a checkpoint path.
@@ -44,9 +47,10 @@ macro_rules! shipped {
 }
 
 /// Every shipped policy: the flat default (learner/policies/default/PROVENANCE.md), the terrain
-/// nominal (learner/policies/nlp/PROVENANCE.md) and the residual on the joint-loss nominal
-/// (learner/policies/ours/PROVENANCE.md).
-const SHIPPED: [ShippedPolicy; 3] = [shipped!(DEFAULT, "default"), shipped!(NLP, "nlp"), shipped!(OURS, "ours")];
+/// nominal (learner/policies/nlp/PROVENANCE.md), the residual on the joint-loss nominal
+/// (learner/policies/ours/PROVENANCE.md) and the MTP baseline (learner/policies/mtp/PROVENANCE.md).
+const SHIPPED: [ShippedPolicy; 4] =
+    [shipped!(DEFAULT, "default"), shipped!(NLP, "nlp"), shipped!(OURS, "ours"), shipped!(MTP, "mtp")];
 
 /// The names of every shipped policy.
 pub fn names() -> impl Iterator<Item = &'static str> {
@@ -58,7 +62,7 @@ pub fn provenance(name: &str) -> Option<&'static str> {
     SHIPPED.iter().find(|shipped| shipped.name == name).map(|shipped| shipped.provenance)
 }
 
-/// Loads `path`, or the embedded policy when `path` is one of the shipped names (`default`, `nlp`, `ours`).
+/// Loads `path`, or the embedded policy when `path` is one of the shipped names (`default`, `nlp`, `ours`, `mtp`).
 pub fn load(path: &Path) -> Result<Checkpoint> {
     if let Some(shipped) = SHIPPED.iter().find(|shipped| path == Path::new(shipped.name)) {
         return checkpoint::from_parts(Path::new(shipped.folder), shipped.meta, shipped.weights);
@@ -85,6 +89,12 @@ mod tests {
         }
         assert!(ours.tensors.keys().all(|tensor| !tensor.starts_with("net.residual_critic.")));
         assert!(ours.tensors.keys().all(|tensor| !tensor.starts_with("adam.")));
+        let mtp = load(Path::new(MTP)).unwrap();
+        assert_eq!(mtp.meta.config.env.stage, thermoloco_envs::Stage::Mtp);
+        for kept in ["net.std", "net.encoder.0.weight"] {
+            assert!(mtp.tensors.contains_key(kept), "{kept}");
+        }
+        assert!(mtp.tensors.keys().all(|tensor| !tensor.starts_with("net.critic.") && !tensor.starts_with("adam.")));
     }
 
     #[test]
