@@ -219,7 +219,10 @@ async fn bad_requests_get_their_status_naming_the_field_and_the_server_keeps_ser
     assert_eq!(client.get_result(GetResultRequest { id: 999 }).await.unwrap_err().code(), Code::NotFound);
     assert_eq!(client.cancel(CancelRequest { id: 999 }).await.unwrap_err().code(), Code::NotFound);
     let policies = client::list_policies(&mut client).await.unwrap();
-    assert_eq!(policies.iter().map(|policy| policy.name.as_str()).collect::<Vec<_>>(), ["default", "nlp", "ours", "mtp"]);
+    assert_eq!(
+        policies.iter().map(|policy| policy.name.as_str()).collect::<Vec<_>>(),
+        ["default", "nlp", "ours", "mtp"]
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
