@@ -64,8 +64,8 @@ pub(crate) struct CheckArgs {
 /// Options of `eval walk`.
 #[derive(clap::Args, Debug)]
 pub(crate) struct WalkArgs {
-    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped one (`default`, `nlp`, `ours`,
-    /// `mtp`); with --server, a name the evaluator lists.
+    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped name (`thermoloco eval
+    /// policies` lists them); with --server, a name the evaluator lists.
     #[arg(long)]
     policy: String,
     #[command(flatten)]
@@ -105,7 +105,8 @@ impl WalkArgs {
 /// Options of `eval long-horizon`.
 #[derive(clap::Args, Debug)]
 pub(crate) struct LongHorizonArgs {
-    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped one (`default`, `nlp`, `ours`, `mtp`).
+    /// Checkpoint folder of a nominal, MTP or residual policy, or a shipped name (`thermoloco eval
+    /// policies` lists them).
     #[arg(long)]
     policy: String,
     /// Robots.

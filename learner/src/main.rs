@@ -81,7 +81,7 @@ enum Command {
     /// nominal): as a small checkpoint folder (safetensors, the form shipped in learner/policies/), or
     /// as an ONNX model with the metadata a deploy script needs (policy.onnx, policy.json, check.json).
     Export {
-        /// Checkpoint folder or shipped name (`default`, `nlp`, `ours`, `mtp`).
+        /// Checkpoint folder or shipped name (`thermoloco eval policies` lists them).
         #[arg(long)]
         policy: PathBuf,
         /// Output folder.

@@ -62,7 +62,7 @@ pub fn provenance(name: &str) -> Option<&'static str> {
     SHIPPED.iter().find(|shipped| shipped.name == name).map(|shipped| shipped.provenance)
 }
 
-/// Loads `path`, or the embedded policy when `path` is one of the shipped names (`default`, `nlp`, `ours`, `mtp`).
+/// Loads `path`, or the embedded policy when `path` is one of the shipped names ([`names`]).
 pub fn load(path: &Path) -> Result<Checkpoint> {
     if let Some(shipped) = SHIPPED.iter().find(|shipped| path == Path::new(shipped.name)) {
         return checkpoint::from_parts(Path::new(shipped.folder), shipped.meta, shipped.weights);
