@@ -37,6 +37,7 @@ fn stats(report: &EpisodeReport, env_ids: &[u32]) -> EpisodeStats {
     EpisodeStats {
         env_id: env_ids[report.env_id],
         length_steps: report.length_steps,
+        steps_run: report.steps_run,
         distance_m: report.distance_m,
         mean_command_speed: report.mean_command_speed,
         tracking_lin_vel_sum: report.tracking_lin_vel_sum,

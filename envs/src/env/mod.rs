@@ -108,6 +108,9 @@ pub struct EpisodeReport {
     pub env_id: usize,
     /// Policy steps in the episode.
     pub length_steps: u32,
+    /// Policy steps this env ran in the episode: `length_steps` less the random initial step of an
+    /// env's first episode (`randomization.random_initial_episode_step`), so fewer only for that one.
+    pub steps_run: u32,
     /// Horizontal distance from the spawn point to the final base position, m.
     pub distance_m: f32,
     /// Mean commanded planar speed over the episode, m/s.
@@ -130,6 +133,13 @@ pub struct EpisodeReport {
     pub first_overheat: Option<OverheatEvent>,
     /// Highest motor temperature of the episode, C.
     pub peak_motor_temperature_c: f32,
+}
+
+impl EpisodeReport {
+    /// Whether the episode began at a random step (an env's first one): it ran fewer steps than its length.
+    pub fn started_mid_episode(&self) -> bool {
+        self.steps_run < self.length_steps
+    }
 }
 
 /// Mutable output slices of one env inside the vector's flat buffers.

@@ -120,6 +120,7 @@ impl Env {
         EpisodeReport {
             env_id: self.id,
             length_steps: self.episode_step,
+            steps_run: self.sums.steps,
             distance_m: if blow_up {
                 0.0
             } else {

@@ -39,12 +39,21 @@ pub struct CurriculumContext {
 }
 
 /// legged_gym's command-curriculum metric over ended episodes: mean of sum(tracking_lin_vel) / (max steps x its max).
+///
+/// Episodes that began at a random step (each env's first, [`EpisodeReport::started_mid_episode`])
+/// are left out: they ran a part of the steps the sum is divided by. legged_gym counts them, but it
+/// keeps no curriculum across a resume, where ours does and draws the random steps again.
 pub fn track_lin_frac(reports: &[EpisodeReport], context: &CurriculumContext) -> Option<f32> {
-    if reports.is_empty() {
+    let maximum = context.max_episode_steps as f32 * context.tracking_lin_vel_max_per_step;
+    let whole: Vec<f32> = reports
+        .iter()
+        .filter(|report| !report.started_mid_episode())
+        .map(|report| report.tracking_lin_vel_sum / maximum)
+        .collect();
+    if whole.is_empty() {
         return None;
     }
-    let maximum = context.max_episode_steps as f32 * context.tracking_lin_vel_max_per_step;
-    Some(reports.iter().map(|report| report.tracking_lin_vel_sum / maximum).sum::<f32>() / reports.len() as f32)
+    Some(whole.iter().sum::<f32>() / whole.len() as f32)
 }
 
 impl CurriculumState {
@@ -58,7 +67,10 @@ impl CurriculumState {
         rng: &mut ChaCha8Rng,
     ) {
         if config.terrain {
-            for report in reports {
+            // A part-episode after a random initial step travels a part of the distance the rule
+            // expects: judged, it demotes most envs after every resume (legged_gym judges it, but
+            // restarts its levels at a resume).
+            for report in reports.iter().filter(|report| !report.started_mid_episode()) {
                 self.terrain_levels[report.env_id] =
                     next_level(self.terrain_levels[report.env_id], report, context, rng);
             }
@@ -109,6 +121,7 @@ mod tests {
         EpisodeReport {
             env_id,
             length_steps: 1000,
+            steps_run: 1000,
             distance_m,
             mean_command_speed: speed,
             tracking_lin_vel_sum: tracking,
@@ -175,5 +188,26 @@ mod tests {
         other.update(&config, &context(), &poor, 2000, &mut rng);
         assert_eq!(other.lin_vel_x, [-1.0, 1.0]);
         assert!((track_lin_frac(&good, &context()).unwrap() - 0.85).abs() < 1e-6);
+    }
+
+    #[test]
+    fn part_episodes_after_a_random_start_are_not_judged() {
+        let mut state = CurriculumState {
+            terrain_levels: vec![3, 3],
+            lin_vel_x: [-1.0, 1.0],
+            lin_vel_y: [-1.0, 1.0],
+            ang_vel_yaw: [-2.0, 2.0],
+            steps_since_command_update: 0,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        // Env 0 ran 300 of its 1000 steps: 1.5 m at 0.5 m/s would demote a whole episode (< 5 m),
+        // and its tracking sum of 5.1 (0.85 of its 300 steps' maximum) reads 0.255 of the whole.
+        let part = EpisodeReport { steps_run: 300, ..report(0, 1.5, 0.5, 5.1) };
+        let whole = report(1, 2.0, 0.5, 17.0);
+        state.update(&CurriculumConfig::default(), &context(), &[part.clone(), whole.clone()], 2000, &mut rng);
+        assert_eq!(state.terrain_levels, vec![3, 2], "the part-episode's env keeps its level");
+        assert_eq!(state.lin_vel_x, [-1.5, 1.5], "the whole episode's 0.85 alone decides the widening");
+        assert!((track_lin_frac(&[part.clone(), whole], &context()).unwrap() - 0.85).abs() < 1e-6);
+        assert_eq!(track_lin_frac(&[part], &context()), None);
     }
 }

@@ -100,6 +100,12 @@ fn episode(stats: &EpisodeStats, env_ids: &[u32], max_steps: u32) -> Result<Epis
     if stats.length_steps == 0 || stats.length_steps > max_steps {
         return Err(invalid("episodes.length_steps", format!("{} is outside 1..={max_steps}", stats.length_steps)));
     }
+    if stats.steps_run == 0 || stats.steps_run > stats.length_steps {
+        return Err(invalid(
+            "episodes.steps_run",
+            format!("{} is outside 1..={} (its length_steps)", stats.steps_run, stats.length_steps),
+        ));
+    }
     let first_overheat = (stats.first_overheat_s >= 0.0 && stats.first_overheat_motor >= 0)
         .then_some(OverheatEvent { time_s: stats.first_overheat_s, motor: stats.first_overheat_motor as usize });
     if stats.first_overheat_motor >= NUM_JOINTS as i32 {
@@ -108,6 +114,7 @@ fn episode(stats: &EpisodeStats, env_ids: &[u32], max_steps: u32) -> Result<Epis
     Ok(EpisodeReport {
         env_id: stats.env_id as usize,
         length_steps: stats.length_steps,
+        steps_run: stats.steps_run,
         distance_m: stats.distance_m,
         mean_command_speed: stats.mean_command_speed,
         tracking_lin_vel_sum: stats.tracking_lin_vel_sum,
@@ -216,6 +223,7 @@ mod tests {
         EpisodeStats {
             env_id: 3,
             length_steps: 100,
+            steps_run: 100,
             distance_m: 1.5,
             mean_command_speed: 0.5,
             tracking_lin_vel_sum: 0.8,
@@ -249,6 +257,17 @@ mod tests {
             terms
         }] {
             assert_eq!(field_of(&EpisodeStats { reward_terms: terms, ..stats() }), "episodes.reward_terms");
+        }
+    }
+
+    #[test]
+    fn an_episodes_steps_run_lie_within_its_length() {
+        let part = episode(&EpisodeStats { steps_run: 40, ..stats() }, &[3], 1000).unwrap();
+        assert!(part.started_mid_episode());
+        assert!(!episode(&stats(), &[3], 1000).unwrap().started_mid_episode());
+        // An older actor's message without the field (0), or more steps run than the episode's length.
+        for steps_run in [0, 101] {
+            assert_eq!(field_of(&EpisodeStats { steps_run, ..stats() }), "episodes.steps_run");
         }
     }
 }

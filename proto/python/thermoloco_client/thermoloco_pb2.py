@@ -24,15 +24,15 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\"thermoloco_client/thermoloco.proto\x12\rthermoloco.v1\"X\n\x06Tensor\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\r\n\x05shape\x18\x02 \x03(\x04\x12#\n\x05\x64type\x18\x03 \x01(\x0e\x32\x14.thermoloco.v1.DType\x12\x0c\n\x04\x64\x61ta\x18\x04 \x01(\x0c\"N\n\x0fRegisterRequest\x12\x12\n\nactor_name\x18\x01 \x01(\t\x12\x15\n\rbuild_version\x18\x02 \x01(\t\x12\x10\n\x08num_envs\x18\x03 \x01(\r\"\xff\x01\n\rRegisterReply\x12\x0f\n\x07session\x18\x01 \x01(\x04\x12\x17\n\x0f\x65nv_config_json\x18\x02 \x01(\t\x12\x0f\n\x07\x65nv_ids\x18\x03 \x03(\r\x12\x0c\n\x04seed\x18\x04 \x01(\x04\x12\r\n\x05stage\x18\x05 \x01(\t\x12\x15\n\rsteps_per_env\x18\x06 \x01(\r\x12\x19\n\x11max_message_bytes\x18\x07 \x01(\x04\x12\x1d\n\x15heartbeat_interval_ms\x18\x08 \x01(\r\x12\x16\n\x0e\x65ncoder_hidden\x18\t \x03(\r\x12\x14\n\x0c\x61\x63tor_hidden\x18\n \x03(\r\x12\x17\n\x0fresidual_hidden\x18\x0b \x03(\r\" \n\rPolicyRequest\x12\x0f\n\x07session\x18\x01 \x01(\x04\"\xa0\x01\n\rCommandRanges\x12\x15\n\rlin_vel_x_low\x18\x01 \x01(\x02\x12\x16\n\x0elin_vel_x_high\x18\x02 \x01(\x02\x12\x15\n\rlin_vel_y_low\x18\x03 \x01(\x02\x12\x16\n\x0elin_vel_y_high\x18\x04 \x01(\x02\x12\x17\n\x0f\x61ng_vel_yaw_low\x18\x05 \x01(\x02\x12\x18\n\x10\x61ng_vel_yaw_high\x18\x06 \x01(\x02\"\xce\x01\n\x0cPolicyUpdate\x12\x0f\n\x07version\x18\x01 \x01(\x04\x12&\n\x07tensors\x18\x02 \x03(\x0b\x32\x15.thermoloco.v1.Tensor\x12%\n\x06\x66rozen\x18\x03 \x03(\x0b\x32\x15.thermoloco.v1.Tensor\x12\x16\n\x0eterrain_levels\x18\x04 \x03(\r\x12.\n\x08\x63ommands\x18\x05 \x01(\x0b\x32\x1c.thermoloco.v1.CommandRanges\x12\x16\n\x0esend_histories\x18\x06 \x01(\x08\"\xe3\x02\n\x0c\x45pisodeStats\x12\x0e\n\x06\x65nv_id\x18\x01 \x01(\r\x12\x14\n\x0clength_steps\x18\x02 \x01(\r\x12\x12\n\ndistance_m\x18\x03 \x01(\x02\x12\x1a\n\x12mean_command_speed\x18\x04 \x01(\x02\x12\x1c\n\x14tracking_lin_vel_sum\x18\x05 \x01(\x02\x12\x1c\n\x14tracking_ang_vel_sum\x18\x06 \x01(\x02\x12\x12\n\nreturn_sum\x18\x07 \x01(\x02\x12\x0e\n\x06reason\x18\x08 \x01(\t\x12\x15\n\rterrain_level\x18\t \x01(\r\x12\x16\n\x0eterrain_column\x18\n \x01(\r\x12 \n\x18peak_motor_temperature_c\x18\x0b \x01(\x02\x12\x18\n\x10\x66irst_overheat_s\x18\x0c \x01(\x02\x12\x1c\n\x14\x66irst_overheat_motor\x18\r \x01(\x05\x12\x14\n\x0creward_terms\x18\x0e \x03(\x02\"\xd4\x01\n\x0cRolloutChunk\x12\x0f\n\x07session\x18\x01 \x01(\x04\x12\x16\n\x0epolicy_version\x18\x02 \x01(\x04\x12\x12\n\nfirst_step\x18\x03 \x01(\r\x12\x11\n\tnum_steps\x18\x04 \x01(\r\x12&\n\x07tensors\x18\x05 \x03(\x0b\x32\x15.thermoloco.v1.Tensor\x12-\n\x08\x65pisodes\x18\x06 \x03(\x0b\x32\x1b.thermoloco.v1.EpisodeStats\x12\x0c\n\x04last\x18\x07 \x01(\x08\x12\x0f\n\x07\x65nv_ids\x18\x08 \x03(\r\"A\n\nRolloutAck\x12\x10\n\x08\x61\x63\x63\x65pted\x18\x01 \x01(\r\x12\x10\n\x08rejected\x18\x02 \x01(\r\x12\x0f\n\x07reasons\x18\x03 \x03(\t\"#\n\x10HeartbeatRequest\x12\x0f\n\x07session\x18\x01 \x01(\x04\"!\n\x0eHeartbeatReply\x12\x0f\n\x07version\x18\x01 \x01(\x04\"\x15\n\x13ListPoliciesRequest\"\x8b\x01\n\nPolicyInfo\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\r\n\x05stage\x18\x02 \x01(\t\x12\x11\n\titeration\x18\x03 \x01(\x04\x12\x0f\n\x07samples\x18\x04 \x01(\x04\x12\x12\n\nprovenance\x18\x05 \x01(\t\x12\x16\n\x0eweights_sha256\x18\x06 \x01(\t\x12\x10\n\x08\x65mbedded\x18\x07 \x01(\x08\"@\n\x11ListPoliciesReply\x12+\n\x08policies\x18\x01 \x03(\x0b\x32\x19.thermoloco.v1.PolicyInfo\"\xec\x04\n\x14\x45valuationParameters\x12\x13\n\x06robots\x18\x01 \x01(\rH\x00\x88\x01\x01\x12\x12\n\x05speed\x18\x02 \x01(\x02H\x01\x88\x01\x01\x12\x17\n\nduration_s\x18\x03 \x01(\x02H\x02\x88\x01\x01\x12\x14\n\x07motor_c\x18\x04 \x01(\x02H\x03\x88\x01\x01\x12\x1c\n\x14start_temperatures_c\x18\x05 \x03(\x02\x12\x13\n\x06trials\x18\x06 \x01(\rH\x04\x88\x01\x01\x12\x10\n\x08terrains\x18\x07 \x03(\t\x12\x17\n\npayload_kg\x18\x08 \x01(\x02H\x05\x88\x01\x01\x12\x1f\n\x12\x63ommand_interval_s\x18\t \x01(\x02H\x06\x88\x01\x01\x12\x1b\n\x0espawn_height_m\x18\n \x01(\x02H\x07\x88\x01\x01\x12\x1a\n\rmax_lin_vel_x\x18\x0b \x01(\x02H\x08\x88\x01\x01\x12\x1a\n\rmax_lin_vel_y\x18\x0c \x01(\x02H\t\x88\x01\x01\x12\x1c\n\x0fmax_ang_vel_yaw\x18\r \x01(\x02H\n\x88\x01\x01\x12\x1c\n\x0f\x63ourse_length_m\x18\x0e \x01(\x02H\x0b\x88\x01\x01\x12\x1a\n\rreplay_robots\x18\x0f \x01(\rH\x0c\x88\x01\x01\x42\t\n\x07_robotsB\x08\n\x06_speedB\r\n\x0b_duration_sB\n\n\x08_motor_cB\t\n\x07_trialsB\r\n\x0b_payload_kgB\x15\n\x13_command_interval_sB\x11\n\x0f_spawn_height_mB\x10\n\x0e_max_lin_vel_xB\x10\n\x0e_max_lin_vel_yB\x12\n\x10_max_ang_vel_yawB\x12\n\x10_course_length_mB\x10\n\x0e_replay_robots\"|\n\x0f\x45valuateRequest\x12\x10\n\x08scenario\x18\x01 \x01(\t\x12\x10\n\x08policies\x18\x02 \x03(\t\x12\x0c\n\x04seed\x18\x03 \x01(\x04\x12\x37\n\nparameters\x18\x04 \x01(\x0b\x32#.thermoloco.v1.EvaluationParameters\"}\n\x10\x45valuateProgress\x12\n\n\x02id\x18\x01 \x01(\x04\x12\x0c\n\x04\x64one\x18\x02 \x01(\x04\x12\r\n\x05total\x18\x03 \x01(\x04\x12\x0f\n\x07message\x18\x04 \x01(\t\x12/\n\x06result\x18\x05 \x01(\x0b\x32\x1f.thermoloco.v1.EvaluationResult\"+\n\nResultFile\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\x0f\n\x07\x63ontent\x18\x02 \x01(\x0c\"\x94\x01\n\x10\x45valuationResult\x12\n\n\x02id\x18\x01 \x01(\x04\x12\x10\n\x08scenario\x18\x02 \x01(\t\x12\x10\n\x08policies\x18\x03 \x03(\t\x12\x13\n\x0bresult_json\x18\x04 \x01(\t\x12\x11\n\ttables_md\x18\x05 \x01(\t\x12(\n\x05\x66iles\x18\x06 \x03(\x0b\x32\x19.thermoloco.v1.ResultFile\"\x1e\n\x10GetResultRequest\x12\n\n\x02id\x18\x01 \x01(\x04\"\x1b\n\rCancelRequest\x12\n\n\x02id\x18\x01 \x01(\x04\" \n\x0b\x43\x61ncelReply\x12\x11\n\tcancelled\x18\x01 \x01(\x08*;\n\x05\x44Type\x12\x15\n\x11\x44TYPE_UNSPECIFIED\x10\x00\x12\r\n\tDTYPE_F32\x10\x01\x12\x0c\n\x08\x44TYPE_U8\x10\x02\x32\xaf\x02\n\x07Learner\x12H\n\x08Register\x12\x1e.thermoloco.v1.RegisterRequest\x1a\x1c.thermoloco.v1.RegisterReply\x12G\n\x08Policies\x12\x1c.thermoloco.v1.PolicyRequest\x1a\x1b.thermoloco.v1.PolicyUpdate0\x01\x12\x44\n\x08Rollouts\x12\x1b.thermoloco.v1.RolloutChunk\x1a\x19.thermoloco.v1.RolloutAck(\x01\x12K\n\tHeartbeat\x12\x1f.thermoloco.v1.HeartbeatRequest\x1a\x1d.thermoloco.v1.HeartbeatReply2\xc3\x02\n\tEvaluator\x12T\n\x0cListPolicies\x12\".thermoloco.v1.ListPoliciesRequest\x1a .thermoloco.v1.ListPoliciesReply\x12M\n\x08\x45valuate\x12\x1e.thermoloco.v1.EvaluateRequest\x1a\x1f.thermoloco.v1.EvaluateProgress0\x01\x12M\n\tGetResult\x12\x1f.thermoloco.v1.GetResultRequest\x1a\x1f.thermoloco.v1.EvaluationResult\x12\x42\n\x06\x43\x61ncel\x12\x1c.thermoloco.v1.CancelRequest\x1a\x1a.thermoloco.v1.CancelReplyb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\"thermoloco_client/thermoloco.proto\x12\rthermoloco.v1\"X\n\x06Tensor\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\r\n\x05shape\x18\x02 \x03(\x04\x12#\n\x05\x64type\x18\x03 \x01(\x0e\x32\x14.thermoloco.v1.DType\x12\x0c\n\x04\x64\x61ta\x18\x04 \x01(\x0c\"N\n\x0fRegisterRequest\x12\x12\n\nactor_name\x18\x01 \x01(\t\x12\x15\n\rbuild_version\x18\x02 \x01(\t\x12\x10\n\x08num_envs\x18\x03 \x01(\r\"\xff\x01\n\rRegisterReply\x12\x0f\n\x07session\x18\x01 \x01(\x04\x12\x17\n\x0f\x65nv_config_json\x18\x02 \x01(\t\x12\x0f\n\x07\x65nv_ids\x18\x03 \x03(\r\x12\x0c\n\x04seed\x18\x04 \x01(\x04\x12\r\n\x05stage\x18\x05 \x01(\t\x12\x15\n\rsteps_per_env\x18\x06 \x01(\r\x12\x19\n\x11max_message_bytes\x18\x07 \x01(\x04\x12\x1d\n\x15heartbeat_interval_ms\x18\x08 \x01(\r\x12\x16\n\x0e\x65ncoder_hidden\x18\t \x03(\r\x12\x14\n\x0c\x61\x63tor_hidden\x18\n \x03(\r\x12\x17\n\x0fresidual_hidden\x18\x0b \x03(\r\" \n\rPolicyRequest\x12\x0f\n\x07session\x18\x01 \x01(\x04\"\xa0\x01\n\rCommandRanges\x12\x15\n\rlin_vel_x_low\x18\x01 \x01(\x02\x12\x16\n\x0elin_vel_x_high\x18\x02 \x01(\x02\x12\x15\n\rlin_vel_y_low\x18\x03 \x01(\x02\x12\x16\n\x0elin_vel_y_high\x18\x04 \x01(\x02\x12\x17\n\x0f\x61ng_vel_yaw_low\x18\x05 \x01(\x02\x12\x18\n\x10\x61ng_vel_yaw_high\x18\x06 \x01(\x02\"\xce\x01\n\x0cPolicyUpdate\x12\x0f\n\x07version\x18\x01 \x01(\x04\x12&\n\x07tensors\x18\x02 \x03(\x0b\x32\x15.thermoloco.v1.Tensor\x12%\n\x06\x66rozen\x18\x03 \x03(\x0b\x32\x15.thermoloco.v1.Tensor\x12\x16\n\x0eterrain_levels\x18\x04 \x03(\r\x12.\n\x08\x63ommands\x18\x05 \x01(\x0b\x32\x1c.thermoloco.v1.CommandRanges\x12\x16\n\x0esend_histories\x18\x06 \x01(\x08\"\xf6\x02\n\x0c\x45pisodeStats\x12\x0e\n\x06\x65nv_id\x18\x01 \x01(\r\x12\x14\n\x0clength_steps\x18\x02 \x01(\r\x12\x12\n\ndistance_m\x18\x03 \x01(\x02\x12\x1a\n\x12mean_command_speed\x18\x04 \x01(\x02\x12\x1c\n\x14tracking_lin_vel_sum\x18\x05 \x01(\x02\x12\x1c\n\x14tracking_ang_vel_sum\x18\x06 \x01(\x02\x12\x12\n\nreturn_sum\x18\x07 \x01(\x02\x12\x0e\n\x06reason\x18\x08 \x01(\t\x12\x15\n\rterrain_level\x18\t \x01(\r\x12\x16\n\x0eterrain_column\x18\n \x01(\r\x12 \n\x18peak_motor_temperature_c\x18\x0b \x01(\x02\x12\x18\n\x10\x66irst_overheat_s\x18\x0c \x01(\x02\x12\x1c\n\x14\x66irst_overheat_motor\x18\r \x01(\x05\x12\x14\n\x0creward_terms\x18\x0e \x03(\x02\x12\x11\n\tsteps_run\x18\x0f \x01(\r\"\xd4\x01\n\x0cRolloutChunk\x12\x0f\n\x07session\x18\x01 \x01(\x04\x12\x16\n\x0epolicy_version\x18\x02 \x01(\x04\x12\x12\n\nfirst_step\x18\x03 \x01(\r\x12\x11\n\tnum_steps\x18\x04 \x01(\r\x12&\n\x07tensors\x18\x05 \x03(\x0b\x32\x15.thermoloco.v1.Tensor\x12-\n\x08\x65pisodes\x18\x06 \x03(\x0b\x32\x1b.thermoloco.v1.EpisodeStats\x12\x0c\n\x04last\x18\x07 \x01(\x08\x12\x0f\n\x07\x65nv_ids\x18\x08 \x03(\r\"A\n\nRolloutAck\x12\x10\n\x08\x61\x63\x63\x65pted\x18\x01 \x01(\r\x12\x10\n\x08rejected\x18\x02 \x01(\r\x12\x0f\n\x07reasons\x18\x03 \x03(\t\"#\n\x10HeartbeatRequest\x12\x0f\n\x07session\x18\x01 \x01(\x04\"!\n\x0eHeartbeatReply\x12\x0f\n\x07version\x18\x01 \x01(\x04\"\x15\n\x13ListPoliciesRequest\"\x8b\x01\n\nPolicyInfo\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\r\n\x05stage\x18\x02 \x01(\t\x12\x11\n\titeration\x18\x03 \x01(\x04\x12\x0f\n\x07samples\x18\x04 \x01(\x04\x12\x12\n\nprovenance\x18\x05 \x01(\t\x12\x16\n\x0eweights_sha256\x18\x06 \x01(\t\x12\x10\n\x08\x65mbedded\x18\x07 \x01(\x08\"@\n\x11ListPoliciesReply\x12+\n\x08policies\x18\x01 \x03(\x0b\x32\x19.thermoloco.v1.PolicyInfo\"\xec\x04\n\x14\x45valuationParameters\x12\x13\n\x06robots\x18\x01 \x01(\rH\x00\x88\x01\x01\x12\x12\n\x05speed\x18\x02 \x01(\x02H\x01\x88\x01\x01\x12\x17\n\nduration_s\x18\x03 \x01(\x02H\x02\x88\x01\x01\x12\x14\n\x07motor_c\x18\x04 \x01(\x02H\x03\x88\x01\x01\x12\x1c\n\x14start_temperatures_c\x18\x05 \x03(\x02\x12\x13\n\x06trials\x18\x06 \x01(\rH\x04\x88\x01\x01\x12\x10\n\x08terrains\x18\x07 \x03(\t\x12\x17\n\npayload_kg\x18\x08 \x01(\x02H\x05\x88\x01\x01\x12\x1f\n\x12\x63ommand_interval_s\x18\t \x01(\x02H\x06\x88\x01\x01\x12\x1b\n\x0espawn_height_m\x18\n \x01(\x02H\x07\x88\x01\x01\x12\x1a\n\rmax_lin_vel_x\x18\x0b \x01(\x02H\x08\x88\x01\x01\x12\x1a\n\rmax_lin_vel_y\x18\x0c \x01(\x02H\t\x88\x01\x01\x12\x1c\n\x0fmax_ang_vel_yaw\x18\r \x01(\x02H\n\x88\x01\x01\x12\x1c\n\x0f\x63ourse_length_m\x18\x0e \x01(\x02H\x0b\x88\x01\x01\x12\x1a\n\rreplay_robots\x18\x0f \x01(\rH\x0c\x88\x01\x01\x42\t\n\x07_robotsB\x08\n\x06_speedB\r\n\x0b_duration_sB\n\n\x08_motor_cB\t\n\x07_trialsB\r\n\x0b_payload_kgB\x15\n\x13_command_interval_sB\x11\n\x0f_spawn_height_mB\x10\n\x0e_max_lin_vel_xB\x10\n\x0e_max_lin_vel_yB\x12\n\x10_max_ang_vel_yawB\x12\n\x10_course_length_mB\x10\n\x0e_replay_robots\"|\n\x0f\x45valuateRequest\x12\x10\n\x08scenario\x18\x01 \x01(\t\x12\x10\n\x08policies\x18\x02 \x03(\t\x12\x0c\n\x04seed\x18\x03 \x01(\x04\x12\x37\n\nparameters\x18\x04 \x01(\x0b\x32#.thermoloco.v1.EvaluationParameters\"}\n\x10\x45valuateProgress\x12\n\n\x02id\x18\x01 \x01(\x04\x12\x0c\n\x04\x64one\x18\x02 \x01(\x04\x12\r\n\x05total\x18\x03 \x01(\x04\x12\x0f\n\x07message\x18\x04 \x01(\t\x12/\n\x06result\x18\x05 \x01(\x0b\x32\x1f.thermoloco.v1.EvaluationResult\"+\n\nResultFile\x12\x0c\n\x04name\x18\x01 \x01(\t\x12\x0f\n\x07\x63ontent\x18\x02 \x01(\x0c\"\x94\x01\n\x10\x45valuationResult\x12\n\n\x02id\x18\x01 \x01(\x04\x12\x10\n\x08scenario\x18\x02 \x01(\t\x12\x10\n\x08policies\x18\x03 \x03(\t\x12\x13\n\x0bresult_json\x18\x04 \x01(\t\x12\x11\n\ttables_md\x18\x05 \x01(\t\x12(\n\x05\x66iles\x18\x06 \x03(\x0b\x32\x19.thermoloco.v1.ResultFile\"\x1e\n\x10GetResultRequest\x12\n\n\x02id\x18\x01 \x01(\x04\"\x1b\n\rCancelRequest\x12\n\n\x02id\x18\x01 \x01(\x04\" \n\x0b\x43\x61ncelReply\x12\x11\n\tcancelled\x18\x01 \x01(\x08*;\n\x05\x44Type\x12\x15\n\x11\x44TYPE_UNSPECIFIED\x10\x00\x12\r\n\tDTYPE_F32\x10\x01\x12\x0c\n\x08\x44TYPE_U8\x10\x02\x32\xaf\x02\n\x07Learner\x12H\n\x08Register\x12\x1e.thermoloco.v1.RegisterRequest\x1a\x1c.thermoloco.v1.RegisterReply\x12G\n\x08Policies\x12\x1c.thermoloco.v1.PolicyRequest\x1a\x1b.thermoloco.v1.PolicyUpdate0\x01\x12\x44\n\x08Rollouts\x12\x1b.thermoloco.v1.RolloutChunk\x1a\x19.thermoloco.v1.RolloutAck(\x01\x12K\n\tHeartbeat\x12\x1f.thermoloco.v1.HeartbeatRequest\x1a\x1d.thermoloco.v1.HeartbeatReply2\xc3\x02\n\tEvaluator\x12T\n\x0cListPolicies\x12\".thermoloco.v1.ListPoliciesRequest\x1a .thermoloco.v1.ListPoliciesReply\x12M\n\x08\x45valuate\x12\x1e.thermoloco.v1.EvaluateRequest\x1a\x1f.thermoloco.v1.EvaluateProgress0\x01\x12M\n\tGetResult\x12\x1f.thermoloco.v1.GetResultRequest\x1a\x1f.thermoloco.v1.EvaluationResult\x12\x42\n\x06\x43\x61ncel\x12\x1c.thermoloco.v1.CancelRequest\x1a\x1a.thermoloco.v1.CancelReplyb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'thermoloco_client.thermoloco_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_DTYPE']._serialized_start=2997
-  _globals['_DTYPE']._serialized_end=3056
+  _globals['_DTYPE']._serialized_start=3016
+  _globals['_DTYPE']._serialized_end=3075
   _globals['_TENSOR']._serialized_start=53
   _globals['_TENSOR']._serialized_end=141
   _globals['_REGISTERREQUEST']._serialized_start=143
@@ -46,39 +46,39 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_POLICYUPDATE']._serialized_start=679
   _globals['_POLICYUPDATE']._serialized_end=885
   _globals['_EPISODESTATS']._serialized_start=888
-  _globals['_EPISODESTATS']._serialized_end=1243
-  _globals['_ROLLOUTCHUNK']._serialized_start=1246
-  _globals['_ROLLOUTCHUNK']._serialized_end=1458
-  _globals['_ROLLOUTACK']._serialized_start=1460
-  _globals['_ROLLOUTACK']._serialized_end=1525
-  _globals['_HEARTBEATREQUEST']._serialized_start=1527
-  _globals['_HEARTBEATREQUEST']._serialized_end=1562
-  _globals['_HEARTBEATREPLY']._serialized_start=1564
-  _globals['_HEARTBEATREPLY']._serialized_end=1597
-  _globals['_LISTPOLICIESREQUEST']._serialized_start=1599
-  _globals['_LISTPOLICIESREQUEST']._serialized_end=1620
-  _globals['_POLICYINFO']._serialized_start=1623
-  _globals['_POLICYINFO']._serialized_end=1762
-  _globals['_LISTPOLICIESREPLY']._serialized_start=1764
-  _globals['_LISTPOLICIESREPLY']._serialized_end=1828
-  _globals['_EVALUATIONPARAMETERS']._serialized_start=1831
-  _globals['_EVALUATIONPARAMETERS']._serialized_end=2451
-  _globals['_EVALUATEREQUEST']._serialized_start=2453
-  _globals['_EVALUATEREQUEST']._serialized_end=2577
-  _globals['_EVALUATEPROGRESS']._serialized_start=2579
-  _globals['_EVALUATEPROGRESS']._serialized_end=2704
-  _globals['_RESULTFILE']._serialized_start=2706
-  _globals['_RESULTFILE']._serialized_end=2749
-  _globals['_EVALUATIONRESULT']._serialized_start=2752
-  _globals['_EVALUATIONRESULT']._serialized_end=2900
-  _globals['_GETRESULTREQUEST']._serialized_start=2902
-  _globals['_GETRESULTREQUEST']._serialized_end=2932
-  _globals['_CANCELREQUEST']._serialized_start=2934
-  _globals['_CANCELREQUEST']._serialized_end=2961
-  _globals['_CANCELREPLY']._serialized_start=2963
-  _globals['_CANCELREPLY']._serialized_end=2995
-  _globals['_LEARNER']._serialized_start=3059
-  _globals['_LEARNER']._serialized_end=3362
-  _globals['_EVALUATOR']._serialized_start=3365
-  _globals['_EVALUATOR']._serialized_end=3688
+  _globals['_EPISODESTATS']._serialized_end=1262
+  _globals['_ROLLOUTCHUNK']._serialized_start=1265
+  _globals['_ROLLOUTCHUNK']._serialized_end=1477
+  _globals['_ROLLOUTACK']._serialized_start=1479
+  _globals['_ROLLOUTACK']._serialized_end=1544
+  _globals['_HEARTBEATREQUEST']._serialized_start=1546
+  _globals['_HEARTBEATREQUEST']._serialized_end=1581
+  _globals['_HEARTBEATREPLY']._serialized_start=1583
+  _globals['_HEARTBEATREPLY']._serialized_end=1616
+  _globals['_LISTPOLICIESREQUEST']._serialized_start=1618
+  _globals['_LISTPOLICIESREQUEST']._serialized_end=1639
+  _globals['_POLICYINFO']._serialized_start=1642
+  _globals['_POLICYINFO']._serialized_end=1781
+  _globals['_LISTPOLICIESREPLY']._serialized_start=1783
+  _globals['_LISTPOLICIESREPLY']._serialized_end=1847
+  _globals['_EVALUATIONPARAMETERS']._serialized_start=1850
+  _globals['_EVALUATIONPARAMETERS']._serialized_end=2470
+  _globals['_EVALUATEREQUEST']._serialized_start=2472
+  _globals['_EVALUATEREQUEST']._serialized_end=2596
+  _globals['_EVALUATEPROGRESS']._serialized_start=2598
+  _globals['_EVALUATEPROGRESS']._serialized_end=2723
+  _globals['_RESULTFILE']._serialized_start=2725
+  _globals['_RESULTFILE']._serialized_end=2768
+  _globals['_EVALUATIONRESULT']._serialized_start=2771
+  _globals['_EVALUATIONRESULT']._serialized_end=2919
+  _globals['_GETRESULTREQUEST']._serialized_start=2921
+  _globals['_GETRESULTREQUEST']._serialized_end=2951
+  _globals['_CANCELREQUEST']._serialized_start=2953
+  _globals['_CANCELREQUEST']._serialized_end=2980
+  _globals['_CANCELREPLY']._serialized_start=2982
+  _globals['_CANCELREPLY']._serialized_end=3014
+  _globals['_LEARNER']._serialized_start=3078
+  _globals['_LEARNER']._serialized_end=3381
+  _globals['_EVALUATOR']._serialized_start=3384
+  _globals['_EVALUATOR']._serialized_end=3707
 # @@protoc_insertion_point(module_scope)
