@@ -15,6 +15,13 @@ def load(path: str) -> list[dict]:
     return [json.loads(line) for line in open(path) if line.strip()]
 
 
+def mean_known(values) -> float:
+    """Mean of the values that are not None (an iteration whose ended episodes were all part-episodes
+    after a resume logs track_lin_frac as null); nan when none is."""
+    known = [value for value in values if value is not None]
+    return sum(known) / len(known) if known else float("nan")
+
+
 def summary(rows: list[dict], floor: float) -> dict[str, float]:
     count = len(rows)
     last = rows[-10:]
@@ -25,7 +32,7 @@ def summary(rows: list[dict], floor: float) -> dict[str, float]:
         "mean_kl": sum(row["update"]["kl"] for row in rows) / max(count, 1),
         "mean_lr": sum(row["update"]["learning_rate"] for row in rows) / max(count, 1),
         "terrain_last10": sum(row["mean_terrain_level"] for row in last) / max(len(last), 1),
-        "track_last10": sum(row["track_lin_frac"] for row in last) / max(len(last), 1),
+        "track_last10": mean_known(row["track_lin_frac"] for row in last),
         "vx_high": rows[-1]["lin_vel_x"][1] if rows else 0.0,
     }
 
@@ -61,7 +68,7 @@ def main() -> None:
         (lambda row: row["update"]["learning_rate"], "learning rate", True),
         (lambda row: row["update"]["kl"], "mean minibatch KL", True),
         (lambda row: row["mean_terrain_level"], "mean terrain level", False),
-        (lambda row: row["track_lin_frac"], "track_lin_frac", False),
+        (lambda row: float("nan") if row["track_lin_frac"] is None else row["track_lin_frac"], "track_lin_frac", False),
     ]
     figure, axes = plt.subplots(1, len(series), figsize=(5 * len(series), 4))
     for axis, (value, label, log) in zip(axes, series):
