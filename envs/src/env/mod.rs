@@ -135,13 +135,6 @@ pub struct EpisodeReport {
     pub peak_motor_temperature_c: f32,
 }
 
-impl EpisodeReport {
-    /// Whether the episode began at a random step (an env's first one): it ran fewer steps than its length.
-    pub fn started_mid_episode(&self) -> bool {
-        self.steps_run < self.length_steps
-    }
-}
-
 /// Mutable output slices of one env inside the vector's flat buffers.
 pub struct EnvSlices<'a> {
     /// Actor frame (noisy), shape [frame_size].

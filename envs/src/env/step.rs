@@ -5,6 +5,13 @@ use rapier3d::prelude::PhysicsWorld;
 
 use super::{sample, EndReason, Env, EnvShared, EnvSlices, EpisodeReport, Kinematics, NUM_JOINTS};
 
+impl EpisodeReport {
+    /// Whether the episode began at a random step (an env's first one): it ran fewer steps than its length.
+    pub fn started_mid_episode(&self) -> bool {
+        self.steps_run < self.length_steps
+    }
+}
+
 impl Env {
     /// Starts one policy step with the raw nominal actions (and residual actions in stage 2): the
     /// actions in, the PD targets set. The physics steps follow (`apply_pd`, then the world's step,
