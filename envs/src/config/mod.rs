@@ -234,6 +234,11 @@ pub struct CommandConfig {
     pub ang_vel_yaw: [f32; 2],
     /// Planar commands with a norm below this are zeroed, m/s (0.2, legged_gym).
     pub zero_below: f32,
+    /// Heading mode (legged_gym's and HIMLoco's `heading_command`; default off, the paper's literal
+    /// reading): each resample draws a target heading from U[-pi, pi] instead of a yaw rate, and
+    /// every policy step the yaw-rate command is 0.5 times the heading error, clipped to
+    /// `ang_vel_yaw`.
+    pub heading_command: bool,
 }
 
 impl Default for CommandConfig {
@@ -244,6 +249,7 @@ impl Default for CommandConfig {
             lin_vel_y: [-1.0, 1.0],
             ang_vel_yaw: [-2.0, 2.0],
             zero_below: 0.2,
+            heading_command: false,
         }
     }
 }

@@ -14,6 +14,7 @@ use crate::robot::RobotDescription;
 use crate::sim::{lock, new_world, BaseState, Robot, RobotWorld, SharedWorld};
 use crate::terrain::Terrain;
 use rapier3d::prelude::PhysicsWorld;
+mod commands;
 mod losses;
 mod observe;
 mod reward;
@@ -173,6 +174,8 @@ pub struct Env {
     pending_level: Option<usize>,
     spawn_xy: [f32; 2],
     commands: [f32; 3],
+    /// The heading the yaw command steers to in heading mode, rad (world z).
+    target_heading: f32,
     episode_step: u32,
     steps_since_push: u32,
     external_force: Vector,
@@ -245,6 +248,7 @@ impl Env {
             pending_level: None,
             spawn_xy: [0.0; 2],
             commands: [0.0; 3],
+            target_heading: 0.0,
             episode_step: 0,
             steps_since_push: 0,
             external_force: Vector::ZERO,
@@ -344,15 +348,6 @@ impl Env {
         &self.world
     }
 
-    fn sample_commands(&mut self, shared: &EnvShared) {
-        let commands = &shared.config.commands;
-        let vx = sample(&mut self.rng, commands.lin_vel_x);
-        let vy = sample(&mut self.rng, commands.lin_vel_y);
-        let yaw = sample(&mut self.rng, commands.ang_vel_yaw);
-        let planar_small = (vx * vx + vy * vy).sqrt() < commands.zero_below;
-        self.commands = if planar_small { [0.0, 0.0, yaw] } else { [vx, vy, yaw] };
-    }
-
     /// Resets the env: new level (if set), domain randomisation, pose, command, timers.
     pub fn reset(&mut self, shared: &EnvShared) {
         let world = self.world.clone();
@@ -409,7 +404,8 @@ impl Env {
         }
         self.robot.set_joint_damping(world, &self.joint_damping);
 
-        self.sample_commands(shared);
+        // The reset pose faces heading 0 (`Rotation::IDENTITY` above).
+        self.sample_commands(shared, 0.0);
         self.spawn_xy = [position.x, position.y];
         self.episode_step = 0;
         self.steps_since_push = 0;

@@ -48,7 +48,7 @@ impl Env {
         let Some(reason) = reason else {
             *out.done = 0;
             *out.time_out = 0;
-            self.timers(shared, world);
+            self.timers(shared, world, super::yaw_of(kinematics.base.rotation));
             self.write_observations(shared, &kinematics, &mut out, false);
             return;
         };
@@ -146,12 +146,16 @@ impl Env {
         }
     }
 
-    fn timers(&mut self, shared: &EnvShared, world: &mut PhysicsWorld) {
+    /// The command's resample (and in heading mode its steering; `yaw`, the base's heading now, rad)
+    /// and the pushes.
+    fn timers(&mut self, shared: &EnvShared, world: &mut PhysicsWorld, yaw: f32) {
         let config = &shared.config;
         let dt = config.policy_dt();
         let resample_steps = (config.commands.resample_interval_s / dt).round().max(1.0) as u32;
         if self.episode_step % resample_steps == 0 {
-            self.sample_commands(shared);
+            self.sample_commands(shared, yaw);
+        } else {
+            self.steer_to_heading(shared, yaw);
         }
         let randomization = &config.randomization;
         let push_steps = (randomization.push_interval_s / dt).round().max(1.0) as u32;

@@ -123,6 +123,8 @@ fn walk_env(trained: &TrainConfig, scenario: &LongHorizon) -> EnvConfig {
     env.commands.lin_vel_x = [-scenario.max_lin_vel_x, scenario.max_lin_vel_x];
     env.commands.lin_vel_y = [-scenario.max_lin_vel_y, scenario.max_lin_vel_y];
     env.commands.ang_vel_yaw = [-scenario.max_ang_vel_yaw, scenario.max_ang_vel_yaw];
+    // The paper samples the yaw rate itself in this walk, whatever mode the policy trained in.
+    env.commands.heading_command = false;
     env.thermal.initial_motor_c = [scenario.motor_c, scenario.motor_c];
     env.thermal.initial_motor_draw = thermoloco_envs::thermal::InitialMotorDraw::PerMotor;
     env
@@ -308,6 +310,15 @@ mod tests {
             last_command: [0.0; 3],
             fall_reason: None,
         }
+    }
+
+    #[test]
+    fn a_policy_trained_in_heading_mode_walks_on_drawn_yaw_rates() {
+        let mut trained = TrainConfig::laptop();
+        trained.env.commands.heading_command = true;
+        let env = walk_env(&trained, &LongHorizon::default());
+        assert!(!env.commands.heading_command);
+        assert_eq!(env.commands.ang_vel_yaw, [-2.0, 2.0]);
     }
 
     #[test]

@@ -348,13 +348,14 @@ impl<'a> Control<'a> {
 }
 
 /// Holds every env's command at `commands` (forward m/s, lateral m/s, yaw rad/s): never resampled,
-/// never zeroed.
+/// never zeroed, never steered (heading mode off).
 pub fn hold_commands(env: &mut EnvConfig, [forward, lateral, yaw]: [f32; 3]) {
     env.commands.lin_vel_x = [forward, forward];
     env.commands.lin_vel_y = [lateral, lateral];
     env.commands.ang_vel_yaw = [yaw, yaw];
     env.commands.zero_below = 0.0;
     env.commands.resample_interval_s = 1.0e6;
+    env.commands.heading_command = false;
 }
 
 /// The envs of `env` with every motor at `start_c` in `ambient_c` ambient and thermal protection

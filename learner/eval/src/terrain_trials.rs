@@ -289,3 +289,19 @@ fn run_group(
 pub fn hottest_of(temperatures: &[f32; NUM_JOINTS]) -> usize {
     (0..NUM_JOINTS).max_by(|a, b| temperatures[*a].total_cmp(&temperatures[*b])).unwrap_or(0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_policy_trained_in_heading_mode_is_held_at_the_trials_command() {
+        let mut trained = TrainConfig::laptop();
+        trained.env.commands.heading_command = true;
+        let settings = TerrainTrials::default();
+        let env = trial_env(&trained, &settings, TerrainKind::StairsCourse);
+        assert!(!env.commands.heading_command, "heading mode would steer the held yaw command");
+        assert_eq!(env.commands.lin_vel_x, [settings.speed, settings.speed]);
+        assert_eq!(env.commands.ang_vel_yaw, [0.0, 0.0]);
+    }
+}
