@@ -69,7 +69,8 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
-    /// Fits this 2-core machine: 512 envs on the terrain grid, HIMLoco's 100 steps per env.
+    /// Fits this 2-core machine: 512 envs on the terrain grid, HIMLoco's 100 steps per env and
+    /// heading-mode commands.
     /// Measured (BENCHMARKS.md, session 3): with legged_gym's 24 steps, 512 envs give PPO minibatches
     /// of 3,072 samples, one Adam step moves the KL past twice its target, and the adaptive rate sits at
     /// 1e-5; with 100 the paper's recipe on flat ground first walked at 36.9 min instead of not in 60.
@@ -78,6 +79,9 @@ impl TrainConfig {
         env.terrain.kind = TerrainKind::Grid;
         // rsl_rl's init_at_random_ep_len (legged_gym and HIMLoco train with it).
         env.randomization.random_initial_episode_step = true;
+        // HIMLoco's A1 heading mode: the terrain rule measures the distance from the start, and a
+        // robot that follows yaw rates drawn from [-2, 2] walks arcs (RESULTS.md, section 9).
+        env.commands.heading_command = true;
         Self {
             seed: 1,
             threads: 0,
@@ -118,6 +122,8 @@ impl TrainConfig {
         config.env.terrain.kind = TerrainKind::Flat;
         config.env.commands.lin_vel_y = [-0.5, 0.5];
         config.env.commands.ang_vel_yaw = [-1.0, 1.0];
+        // The recipe of the shipped `default` (RESULTS.md, section 1): yaw rates drawn, no heading.
+        config.env.commands.heading_command = false;
         config.curriculum.terrain = false;
         config.checkpoint_every = 5;
         config
@@ -138,6 +144,7 @@ impl TrainConfig {
         env.commands.lin_vel_x = [-1.0, 1.0];
         env.commands.lin_vel_y = [-1.0, 1.0];
         env.commands.ang_vel_yaw = [-1.0, 1.0];
+        env.commands.heading_command = false;
         env.observations.base_lin_vel = true;
         env.observations.privileged_critic = false;
         env.observations.estimator = false;
@@ -317,6 +324,15 @@ mod tests {
         let paper = TrainConfig::paper();
         assert_eq!(paper.nominal_iterations(), 6000);
         assert_eq!(paper.samples_per_iteration(), 4096 * 100);
+    }
+
+    #[test]
+    fn the_terrain_presets_steer_to_headings_and_the_flat_recipes_draw_yaw_rates() {
+        for (name, heading) in [("laptop", true), ("paper", true), ("flat", false), ("legged_gym_flat", false)] {
+            let config = TrainConfig::preset(name).unwrap();
+            assert_eq!(config.env.commands.heading_command, heading, "{name}");
+            assert_eq!(config.curriculum.terrain, heading, "{name}: heading mode goes with the terrain rule");
+        }
     }
 
     #[test]
