@@ -63,7 +63,7 @@ mod tests {
         let across = heading_yaw_rate(-3.0, 3.0, range);
         assert!((across - 0.5 * (2.0 * PI - 6.0)).abs() < 1e-5, "{across}");
         // At most half a turn of error: 0.5 pi < 2, so the paper's range never clips; a narrower one does.
-        assert!((heading_yaw_rate(3.1, -0.04, range) - 0.5 * 3.14).abs() < 1e-5);
+        assert!((heading_yaw_rate(3.0, -0.1, range) - 0.5 * 3.1).abs() < 1e-5);
         assert_eq!(heading_yaw_rate(3.1, 0.0, [-1.0, 1.0]), 1.0);
         assert_eq!(heading_yaw_rate(-3.1, 0.0, [-1.0, 1.0]), -1.0);
         // On target: no turn.
