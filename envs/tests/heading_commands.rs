@@ -5,6 +5,7 @@
 use std::f32::consts::PI;
 
 use rapier3d::math::{Rotation, Vector};
+use thermoloco_envs::calibration::yaw_of;
 use thermoloco_envs::config::RandomizationConfig;
 use thermoloco_envs::terrain::TerrainConfig;
 use thermoloco_envs::{EnvConfig, VecEnv};
@@ -23,11 +24,6 @@ fn envs(heading_command: bool) -> VecEnv {
     config.commands.resample_interval_s = 100.0;
     config.sim.episode_length_s = 100.0;
     VecEnv::new(config, 1).unwrap()
-}
-
-fn yaw_of(rotation: Rotation) -> f32 {
-    let (x, y, z, w) = (rotation.x, rotation.y, rotation.z, rotation.w);
-    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
 }
 
 fn wrap(angle: f32) -> f32 {

@@ -214,10 +214,7 @@ fn to_array(vector: Vector) -> [f32; 3] {
     [vector.x, vector.y, vector.z]
 }
 
-fn yaw_of(rotation: Rotation) -> f32 {
-    let (x, y, z, w) = (rotation.x, rotation.y, rotation.z, rotation.w);
-    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
-}
+use crate::calibration::yaw_of;
 
 impl Env {
     /// A world with the ground of `shared`'s terrain for a group of envs.
