@@ -218,6 +218,10 @@ pub(crate) struct TrialsArgs {
     /// Forward command, m/s.
     #[arg(long, default_value_t = 1.0)]
     speed: f32,
+    /// How the yaw command is set: `held` at zero (the policy alone keeps the course) or `lane`
+    /// (the long course's lane controller steers to the spawn line).
+    #[arg(long, default_value = "held", value_parser = ["held", "lane"])]
+    steering: String,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -238,6 +242,7 @@ impl TrialsArgs {
                 start_temperatures_c: self.start_c.clone(),
                 payload_kg: Some(self.payload_kg),
                 speed: Some(self.speed),
+                steering: Some(self.steering.clone()),
                 ..Default::default()
             }),
         })

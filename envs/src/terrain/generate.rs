@@ -31,6 +31,22 @@ pub enum TileKind {
     Course,
 }
 
+impl TileKind {
+    /// The kind's name in metrics and reports (`stairs_up`, ...; as serde writes it).
+    pub fn name(self) -> &'static str {
+        match self {
+            TileKind::Flat => "flat",
+            TileKind::SmoothSlope => "smooth_slope",
+            TileKind::RoughSlope => "rough_slope",
+            TileKind::StairsUp => "stairs_up",
+            TileKind::StairsDown => "stairs_down",
+            TileKind::DiscreteObstacles => "discrete_obstacles",
+            TileKind::NearlyFlat => "nearly_flat",
+            TileKind::Course => "course",
+        }
+    }
+}
+
 /// A generated grid and its tile origins.
 pub(super) struct BuiltGrid {
     pub grid: HeightGrid,
@@ -54,7 +70,7 @@ impl Tile {
 }
 
 /// Column kind from legged_gym's cumulative proportions (`choice = column / columns + 0.001`).
-fn column_kind(config: &TerrainConfig, column: usize) -> TileKind {
+pub(super) fn column_kind(config: &TerrainConfig, column: usize) -> TileKind {
     if config.kind == TerrainKind::NearlyFlat {
         return TileKind::NearlyFlat;
     }

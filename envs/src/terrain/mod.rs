@@ -138,6 +138,16 @@ impl TerrainConfig {
         Self { kind: TerrainKind::Flat, ..Self::default() }
     }
 
+    /// The kind of tile in grid column `column`, as [`Terrain::build`] lays it out (the plane is
+    /// `Flat`, an evaluation course `Course`), without building the terrain.
+    pub fn column_kind(&self, column: usize) -> TileKind {
+        match self.kind {
+            TerrainKind::Flat => TileKind::Flat,
+            TerrainKind::Grid | TerrainKind::NearlyFlat => generate::column_kind(self, column),
+            TerrainKind::StairsCourse | TerrainKind::SlopeCourse | TerrainKind::LongCourse => TileKind::Course,
+        }
+    }
+
     /// Checks ranges; names the field at fault.
     pub fn validate(&self) -> Result<()> {
         if self.num_levels == 0 || self.num_columns == 0 {

@@ -59,6 +59,25 @@ fn columns_follow_the_proportions() {
 }
 
 #[test]
+fn the_config_names_each_columns_kind_as_the_built_terrain_lays_it_out() {
+    let config = TerrainConfig {
+        num_levels: 2,
+        num_columns: 20,
+        border_m: 0.0,
+        max_initial_level: 1,
+        ..TerrainConfig::default()
+    };
+    let terrain = Terrain::build(&config).unwrap();
+    let from_config: Vec<TileKind> = (0..20).map(|column| config.column_kind(column)).collect();
+    assert_eq!(from_config, terrain.column_kinds);
+    assert_eq!(TerrainConfig::flat().column_kind(3), TileKind::Flat);
+    let course = TerrainConfig { kind: TerrainKind::StairsCourse, ..config };
+    assert_eq!(course.column_kind(0), TileKind::Course);
+    assert_eq!(TileKind::StairsUp.name(), "stairs_up");
+    assert_eq!(serde_json::to_string(&TileKind::DiscreteObstacles).unwrap(), "\"discrete_obstacles\"");
+}
+
+#[test]
 fn stairs_step_height_grows_with_level() {
     let config = TerrainConfig { num_levels: 10, num_columns: 20, border_m: 0.0, ..TerrainConfig::default() };
     let terrain = Terrain::build(&config).unwrap();

@@ -16,7 +16,7 @@ use crate::error::{invalid, EvalError, Result};
 use crate::long_course::LongCourse;
 use crate::long_horizon::LongHorizon;
 use crate::step_commands::StepCommands;
-use crate::terrain_trials::TerrainTrials;
+use crate::terrain_trials::{Steering, TerrainTrials};
 use crate::walk::WalkCheck;
 
 /// The scenario names a request can give.
@@ -68,6 +68,8 @@ pub struct Parameters {
     pub max_ang_vel_yaw: Option<f32>,
     /// Course length, m (long course).
     pub course_length_m: Option<f32>,
+    /// How the yaw command is set (terrain trials: `held` or `lane`).
+    pub steering: Option<String>,
 }
 
 /// A checked scenario with all its settings.
@@ -141,6 +143,17 @@ fn check_terrains(values: &[String], allowed: &[TerrainKind], default: &[Terrain
                 .ok_or_else(|| invalid("terrains", format!("unknown terrain `{value}` (one of {})", names.join(", "))))
         })
         .collect()
+}
+
+/// The steering called `value`, or `default` when unset.
+fn check_steering(value: Option<&str>, default: Steering) -> Result<Steering> {
+    let Some(value) = value else {
+        return Ok(default);
+    };
+    Steering::from_name(value).ok_or_else(|| {
+        let names: Vec<&str> = Steering::ALL.iter().map(|steering| steering.name()).collect();
+        invalid("steering", format!("unknown steering `{value}` (one of {})", names.join(", ")))
+    })
 }
 
 impl Scenario {
@@ -232,6 +245,7 @@ impl Scenario {
                     )?,
                     payload_kg: check_within("payload_kg", parameters.payload_kg, default.payload_kg, (0.0, 10.0))?,
                     speed: check_within("speed", parameters.speed, default.speed, speed_range)?,
+                    steering: check_steering(parameters.steering.as_deref(), default.steering)?,
                     seed,
                     ..default
                 }))

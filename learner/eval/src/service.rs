@@ -118,6 +118,7 @@ pub fn parameters_of(request: &EvaluateRequest) -> Parameters {
         max_lin_vel_y: given.max_lin_vel_y,
         max_ang_vel_yaw: given.max_ang_vel_yaw,
         course_length_m: given.course_length_m,
+        steering: given.steering,
     }
 }
 

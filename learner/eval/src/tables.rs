@@ -7,7 +7,7 @@ use std::fmt::Write;
 use crate::outcome::Outcome;
 use crate::scenario::{PolicyReport, Reports, Scenario};
 use crate::step_commands::AXES;
-use crate::terrain_trials::{Spread, TerrainTrialsReport};
+use crate::terrain_trials::{Spread, Steering, TerrainTrialsReport};
 
 /// The scenario's tables in Markdown, one column or row per policy.
 pub fn markdown(scenario: &Scenario, reports: &Reports) -> String {
@@ -129,7 +129,11 @@ fn step_table(text: &mut String, reports: &Reports) {
 
 /// Fig. 7: the outcome shares per policy, course and start temperature.
 fn outcome_table(text: &mut String, trials: &[(&str, &TerrainTrialsReport)]) {
-    text.push_str("## Terrain trials: outcomes (Fig. 7)\n\n| policy | terrain | start (C) | trials |");
+    text.push_str("## Terrain trials: outcomes (Fig. 7)\n\n");
+    if let Some((_, report)) = trials.first() {
+        let _ = writeln!(text, "Yaw command: {}.\n", steering_line(report.settings.steering));
+    }
+    text.push_str("| policy | terrain | start (C) | trials |");
     for outcome in Outcome::ALL {
         let _ = write!(text, " {} |", outcome.name());
     }
@@ -145,6 +149,14 @@ fn outcome_table(text: &mut String, trials: &[(&str, &TerrainTrialsReport)]) {
                 text.push('\n');
             }
         }
+    }
+}
+
+/// How the trials' yaw command was set, in words.
+fn steering_line(steering: Steering) -> &'static str {
+    match steering {
+        Steering::Held => "held at zero (the policy alone keeps the course)",
+        Steering::Lane => "the lane controller's, steering to the spawn line 2 m ahead",
     }
 }
 

@@ -6,17 +6,24 @@
 //! Trials differ by their spawn point (+-0.3 m), friction and centre-of-mass shift, drawn from the
 //! ranges the policy was trained under, and by observation noise as trained; the trials of one
 //! terrain and start temperature run side by side in one set of envs.
+//!
+//! The yaw command is held at zero (`Steering::Held`, the default: the policy alone keeps the
+//! course straight) or set every step by the long course's lane controller aimed at the spawn line
+//! (`Steering::Lane`: an operator holding the course direction, which separates a policy's terrain
+//! skill from its yaw bias).
 
 use serde::Serialize;
 use thermoloco_actor::ActingPolicy;
 use thermoloco_core::TrainConfig;
 use thermoloco_envs::config::{RandomizationConfig, SimConfig};
 use thermoloco_envs::layout::NUM_JOINTS;
+use thermoloco_envs::sim::Vector;
 use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
 use thermoloco_envs::thermal::MOTOR_NAMES;
-use thermoloco_envs::{EndReason, EnvConfig};
+use thermoloco_envs::{EndReason, EnvConfig, VecEnv};
 
 use crate::error::Result;
+use crate::long_course::heading_command;
 use crate::outcome::{Outcome, TrialRules, TrialSample, TrialTracker};
 use crate::scenario::{envs_from, hold_commands, step_policy, Control};
 
@@ -35,8 +42,40 @@ pub struct TerrainTrials {
     pub speed: f32,
     /// Ambient temperature, C (25).
     pub ambient_c: f32,
+    /// How the yaw command is set (held at zero).
+    pub steering: Steering,
     /// Seed.
     pub seed: u64,
+}
+
+/// How the trials' yaw command is set.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Steering {
+    /// Held at zero for the whole trial: the policy alone keeps the course direction.
+    #[default]
+    Held,
+    /// Set every policy step by the lane controller (`long_course::heading_command`) aimed at the
+    /// spawn line 2 m ahead: legged_gym's heading command, as an operator holding the course.
+    Lane,
+}
+
+impl Steering {
+    /// Every steering, by name.
+    pub const ALL: [Steering; 2] = [Steering::Held, Steering::Lane];
+
+    /// The steering's name in requests and reports (`held`, `lane`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Steering::Held => "held",
+            Steering::Lane => "lane",
+        }
+    }
+
+    /// The steering called `name`, if any.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|steering| steering.name() == name)
+    }
 }
 
 impl Default for TerrainTrials {
@@ -48,6 +87,7 @@ impl Default for TerrainTrials {
             payload_kg: 3.0,
             speed: 1.0,
             ambient_c: 25.0,
+            steering: Steering::Held,
             seed: 0,
         }
     }
@@ -232,6 +272,9 @@ fn run_group(
     let steps = (RULES.time_limit_s / dt).ceil() as usize;
     for step in 1..=steps {
         control.check_cancelled()?;
+        if settings.steering == Steering::Lane {
+            steer_to_spawn_line(&mut envs, &starts, &trackers, settings.speed);
+        }
         step_policy(policy, &mut envs)?;
         let fell: Vec<usize> = envs
             .drain_reports()
@@ -285,6 +328,19 @@ fn run_group(
         .collect())
 }
 
+/// Sets the yaw command of every running trial from the lane controller, the lane being the line
+/// through the trial's spawn point along the course (the corridor's middle).
+fn steer_to_spawn_line(envs: &mut VecEnv, starts: &[Vector], trackers: &[TrialTracker], speed: f32) {
+    for ((env, start), tracker) in envs.envs_mut().iter_mut().zip(starts).zip(trackers) {
+        if tracker.is_over() {
+            continue;
+        }
+        let base = env.world().base_state();
+        let yaw = thermoloco_envs::calibration::yaw_of(base.rotation);
+        env.set_commands([speed, 0.0, heading_command(base.position.y - start.y, yaw)]);
+    }
+}
+
 /// The index of the hottest motor.
 pub fn hottest_of(temperatures: &[f32; NUM_JOINTS]) -> usize {
     (0..NUM_JOINTS).max_by(|a, b| temperatures[*a].total_cmp(&temperatures[*b])).unwrap_or(0)
@@ -303,5 +359,43 @@ mod tests {
         assert!(!env.commands.heading_command, "heading mode would steer the held yaw command");
         assert_eq!(env.commands.lin_vel_x, [settings.speed, settings.speed]);
         assert_eq!(env.commands.ang_vel_yaw, [0.0, 0.0]);
+    }
+
+    #[test]
+    fn lane_steering_turns_a_robot_back_to_its_spawn_line_and_leaves_finished_trials_alone() {
+        let trained = TrainConfig::laptop();
+        let settings = TerrainTrials { trials: 3, steering: Steering::Lane, ..TerrainTrials::default() };
+        let env = trial_env(&trained, &settings, TerrainKind::SlopeCourse);
+        let mut envs = crate::scenario::envs_from(env, 30.0, 25.0, 1).unwrap();
+        let mut starts: Vec<Vector> = envs.envs().iter().map(|env| env.world().base_state().position).collect();
+        // Robot 0's line lies 1 m to its left: it is 1 m right of the middle and must turn left.
+        starts[0].y += 1.0;
+        let mut trackers = vec![TrialTracker::new(30.0); 3];
+        let fall = TrialSample {
+            time_s: 0.02,
+            progress_m: 0.0,
+            lateral_m: 0.0,
+            turn_deg: 0.0,
+            hottest_c: 30.0,
+            hottest_motor: 0,
+            fell: true,
+        };
+        trackers[2].record(fall, &RULES);
+        assert!(trackers[2].is_over());
+        steer_to_spawn_line(&mut envs, &starts, &trackers, 0.8);
+        let yaws: Vec<f32> = envs
+            .envs()
+            .iter()
+            .map(|env| thermoloco_envs::calibration::yaw_of(env.world().base_state().rotation))
+            .collect();
+        let commands: Vec<[f32; 3]> = envs.envs().iter().map(|env| env.commands()).collect();
+        assert_eq!(commands[0][..2], [0.8, 0.0]);
+        assert!((commands[0][2] - heading_command(-1.0, yaws[0])).abs() < 1e-6, "{commands:?}");
+        assert!(commands[0][2] > 0.2, "1 m right of the line turns left: {commands:?}");
+        assert!((commands[1][2] - heading_command(0.0, yaws[1])).abs() < 1e-6, "{commands:?}");
+        assert!(commands[1][2].abs() < 0.05, "on its line and facing along it: {commands:?}");
+        assert_eq!(commands[2], [settings.speed, 0.0, 0.0], "a finished trial keeps its held command");
+        assert_eq!(Steering::from_name("lane"), Some(Steering::Lane));
+        assert_eq!(Steering::from_name("wander"), None);
     }
 }

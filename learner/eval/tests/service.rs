@@ -204,6 +204,11 @@ async fn bad_requests_get_their_status_naming_the_field_and_the_server_keeps_ser
             "terrains",
         ),
         (
+            request("terrain_trials", EvaluationParameters { steering: Some("wander".into()), ..tiny_trials() }),
+            Code::InvalidArgument,
+            "steering",
+        ),
+        (
             // Built without replays: refused before any work; with them, 9 robots is past the bound.
             request("walk", EvaluationParameters { replay_robots: Some(9), ..Default::default() }),
             if cfg!(feature = "replay") { Code::InvalidArgument } else { Code::FailedPrecondition },

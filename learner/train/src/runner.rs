@@ -401,6 +401,7 @@ impl Runner {
             track_lin_frac: track_lin_frac(reports, &self.context),
             reward_terms: crate::metrics::episode_reward_terms(reports, self.config.env.sim.episode_length_s),
             mean_terrain_level: self.curriculum.mean_level(),
+            terrain_kinds: crate::metrics::terrain_kinds::terrain_kind_stats(reports, &self.config.env.terrain),
             lin_vel_x: self.curriculum.lin_vel_x,
             action_std: rollout.std.iter().sum::<f32>() / rollout.std.len().max(1) as f32,
             update,

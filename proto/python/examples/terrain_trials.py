@@ -18,6 +18,7 @@ def main() -> int:
     parser.add_argument("--trials", type=int, default=300, help="trials per terrain per start temperature")
     parser.add_argument("--terrain", action="append", default=[], help="stairs_course, slope_course (default both)")
     parser.add_argument("--start-c", type=float, action="append", default=[], help="start temperatures (default 30, 50, 58)")
+    parser.add_argument("--steering", choices=["held", "lane"], default="held", help="yaw command: held at zero or the lane controller's")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", help="write the result's files into this folder")
     args = parser.parse_args()
@@ -39,6 +40,7 @@ def main() -> int:
         trials=args.trials,
         terrains=args.terrain,
         start_temperatures_c=args.start_c,
+        steering=args.steering,
     )
     print(result.tables_md)
     if args.out:

@@ -10,6 +10,7 @@ pub mod jsonl;
 pub mod print;
 pub mod prometheus;
 pub mod tensorboard;
+pub mod terrain_kinds;
 pub mod thermal;
 
 use std::sync::Arc;
@@ -54,6 +55,8 @@ pub struct IterationLog {
     pub reward_terms: std::collections::BTreeMap<String, f32>,
     /// Mean terrain level.
     pub mean_terrain_level: f32,
+    /// Per tile kind, the whole episodes that ended: count, mean level, fall share, distance.
+    pub terrain_kinds: std::collections::BTreeMap<String, terrain_kinds::KindStats>,
     /// vx command range.
     pub lin_vel_x: [f32; 2],
     /// Mean action std.
