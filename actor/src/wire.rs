@@ -3,7 +3,7 @@
 //! terminal critic observations only where an episode ended.
 
 use thermoloco_envs::layout::NUM_JOINTS;
-use thermoloco_envs::{EndReason, EpisodeReport, ObservationLayout, Stage};
+use thermoloco_envs::{EpisodeReport, ObservationLayout, Stage};
 use thermoloco_proto::v1::{EpisodeStats, RolloutChunk, Tensor};
 use thermoloco_proto::{f32_tensor, u8_tensor};
 
@@ -22,17 +22,6 @@ pub struct ChunkHeader {
     pub env_ids: Vec<u32>,
 }
 
-/// The name of an end reason on the wire.
-pub fn reason_name(reason: EndReason) -> &'static str {
-    match reason {
-        EndReason::TimeOut => "time_out",
-        EndReason::BaseContact => "base_contact",
-        EndReason::LinkContact => "link_contact",
-        EndReason::Tilt => "tilt",
-        EndReason::BlowUp => "blow_up",
-    }
-}
-
 fn stats(report: &EpisodeReport, env_ids: &[u32]) -> EpisodeStats {
     EpisodeStats {
         env_id: env_ids[report.env_id],
@@ -44,7 +33,7 @@ fn stats(report: &EpisodeReport, env_ids: &[u32]) -> EpisodeStats {
         tracking_ang_vel_sum: report.tracking_ang_vel_sum,
         return_sum: report.return_sum,
         reward_terms: report.reward_terms.to_vec(),
-        reason: reason_name(report.reason).to_string(),
+        reason: report.reason.name().to_string(),
         terrain_level: report.terrain_level as u32,
         terrain_column: report.terrain_column as u32,
         peak_motor_temperature_c: report.peak_motor_temperature_c,

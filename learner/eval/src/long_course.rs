@@ -256,7 +256,7 @@ pub fn run(
             }
             if let Some(reason) = fell.iter().find(|(robot, _)| *robot == index).map(|(_, reason)| reason) {
                 walker.ended = Some((CourseOutcome::Fell, time_s));
-                walker.fall_reason = Some(thermoloco_actor::wire::reason_name(*reason).to_string());
+                walker.fall_reason = Some(reason.name().to_string());
                 continue;
             }
             let env = &envs.envs()[index];

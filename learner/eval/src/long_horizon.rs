@@ -230,7 +230,7 @@ fn record_falls(
                 continue;
             }
             trackers[robot].fell_s = Some(start_s + (step + 1) as f32 * dt);
-            trackers[robot].fall_reason = Some(thermoloco_actor::wire::reason_name(report.reason).to_string());
+            trackers[robot].fall_reason = Some(report.reason.name().to_string());
             outcomes[robot] =
                 Some(robot_walk(report.first_overheat, report.peak_motor_temperature_c, &trackers[robot]));
         }

@@ -185,7 +185,7 @@ pub fn walk_watched(
     let terminations = failures.len();
     let mut termination_reasons = std::collections::BTreeMap::new();
     for report in &failures {
-        *termination_reasons.entry(thermoloco_actor::wire::reason_name(report.reason).to_string()).or_insert(0) += 1;
+        *termination_reasons.entry(report.reason.name().to_string()).or_insert(0) += 1;
     }
     let first_termination_s = failures
         .iter()

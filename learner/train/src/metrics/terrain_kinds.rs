@@ -8,7 +8,7 @@ use thermoloco_envs::terrain::TerrainConfig;
 use thermoloco_envs::{EndReason, EpisodeReport};
 
 /// The whole episodes of one tile kind that ended in an iteration.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct KindStats {
     /// Episodes that ended on tiles of this kind.
     pub episodes: usize,
@@ -18,28 +18,43 @@ pub struct KindStats {
     pub fall_share: f32,
     /// Their mean distance from the spawn point at the end, m (the terrain rule's measure).
     pub mean_distance_m: f32,
+    /// The falls by end reason (`base_contact`, `tilt`, ...).
+    pub falls_by_reason: BTreeMap<String, usize>,
+}
+
+/// The running sums of one kind.
+#[derive(Default)]
+struct Sums {
+    episodes: usize,
+    levels: f32,
+    distance_m: f32,
+    falls_by_reason: BTreeMap<String, usize>,
 }
 
 /// Per tile kind name (`stairs_up`, ...), the whole episodes among `reports` (an env's first
 /// episode after a random start is left out, as the curricula leave it out); kinds with no such
 /// episode are absent.
 pub fn terrain_kind_stats(reports: &[EpisodeReport], terrain: &TerrainConfig) -> BTreeMap<String, KindStats> {
-    let mut sums: BTreeMap<&'static str, (usize, f32, usize, f32)> = BTreeMap::new();
+    let mut sums: BTreeMap<&'static str, Sums> = BTreeMap::new();
     for report in reports.iter().filter(|report| !report.started_mid_episode()) {
         let entry = sums.entry(terrain.column_kind(report.terrain_column).name()).or_default();
-        entry.0 += 1;
-        entry.1 += report.terrain_level as f32;
-        entry.2 += usize::from(report.reason != EndReason::TimeOut);
-        entry.3 += report.distance_m;
+        entry.episodes += 1;
+        entry.levels += report.terrain_level as f32;
+        entry.distance_m += report.distance_m;
+        if report.reason != EndReason::TimeOut {
+            *entry.falls_by_reason.entry(report.reason.name().to_string()).or_default() += 1;
+        }
     }
     sums.into_iter()
-        .map(|(name, (episodes, levels, falls, distance))| {
-            let count = episodes as f32;
+        .map(|(name, sums)| {
+            let count = sums.episodes as f32;
+            let falls: usize = sums.falls_by_reason.values().sum();
             let stats = KindStats {
-                episodes,
-                mean_level: levels / count,
+                episodes: sums.episodes,
+                mean_level: sums.levels / count,
                 fall_share: falls as f32 / count,
-                mean_distance_m: distance / count,
+                mean_distance_m: sums.distance_m / count,
+                falls_by_reason: sums.falls_by_reason,
             };
             (name.to_string(), stats)
         })
@@ -85,15 +100,22 @@ mod tests {
         ];
         let stats = terrain_kind_stats(&reports, &terrain);
         assert_eq!(stats.keys().collect::<Vec<_>>(), ["smooth_slope", "stairs_up"]);
-        let stairs = stats["stairs_up"];
+        let stairs = &stats["stairs_up"];
         assert_eq!(stairs.episodes, 3);
         assert!((stairs.mean_level - 10.0 / 3.0).abs() < 1e-6);
         assert!((stairs.fall_share - 2.0 / 3.0).abs() < 1e-6);
         assert!((stairs.mean_distance_m - 6.5 / 3.0).abs() < 1e-6);
-        assert_eq!(
-            stats["smooth_slope"],
-            KindStats { episodes: 1, mean_level: 7.0, fall_share: 0.0, mean_distance_m: 6.0 }
-        );
+        let reasons: Vec<(&str, usize)> =
+            stairs.falls_by_reason.iter().map(|(name, count)| (name.as_str(), *count)).collect();
+        assert_eq!(reasons, [("base_contact", 1), ("tilt", 1)]);
+        let slope = KindStats {
+            episodes: 1,
+            mean_level: 7.0,
+            fall_share: 0.0,
+            mean_distance_m: 6.0,
+            falls_by_reason: BTreeMap::new(),
+        };
+        assert_eq!(stats["smooth_slope"], slope);
         assert!(terrain_kind_stats(&[], &terrain).is_empty());
     }
 }
