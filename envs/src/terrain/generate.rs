@@ -47,6 +47,9 @@ impl TileKind {
     }
 }
 
+/// Width of the terrain-trial courses, m; the robots spawn on its middle line.
+pub const COURSE_WIDTH_M: f32 = 8.0;
+
 /// A generated grid and its tile origins.
 pub(super) struct BuiltGrid {
     pub grid: HeightGrid,
@@ -261,7 +264,7 @@ pub(super) fn build_course(config: &TerrainConfig) -> (HeightGrid, [f32; 3]) {
     let scale = config.horizontal_scale;
     let run_up = 3.0;
     let length = run_up + config.course_length_m + 3.0 + 2.0;
-    let width = 8.0;
+    let width = COURSE_WIDTH_M;
     let nx = (length / scale).round() as usize + 1;
     let ny = (width / scale).round() as usize + 1;
     let rise = match config.kind {

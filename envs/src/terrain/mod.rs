@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{invalid, Result};
 
-pub use generate::TileKind;
+pub use generate::{TileKind, COURSE_WIDTH_M};
 
 /// Which terrain to build.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]

@@ -2,11 +2,12 @@
 //!
 //! The paper names five outcomes but not their bounds or their order; these are ours (README,
 //! "Evaluation scenarios"). A trial ends when the robot crosses the course, falls (its episode ends),
-//! is stuck, or reaches the time limit. Its one outcome is the first of these that holds, checked in
+//! is stuck, leaves the course sideways, or reaches the time limit. Its one outcome is the first of these that holds, checked in
 //! this order: overheated (a motor passed T_max = 60 C before the trial ended), failed (torso
 //! contact: a fall), stuck (less than `stuck_progress_m` of progress in the last `stuck_window_s`, or
 //! not crossed within the time limit), drifting (left the lateral corridor or turned more than the
-//! heading limit, at any time), success (crossed).
+//! heading limit, at any time; a robot that left the course itself is drifting, its trial over
+//! before it walks off the course's edge), success (crossed).
 
 use serde::Serialize;
 
@@ -58,6 +59,10 @@ pub struct TrialRules {
     pub stuck_progress_m: f32,
     /// Half-width of the lateral corridor, m (0.5).
     pub corridor_half_width_m: f32,
+    /// Largest |lateral offset| still on the course, m (3: the courses are 8 m wide and spawn
+    /// within 0.3 m of their middle). Past it the trial ends, drifting: the robot can no longer
+    /// cross, and would walk off the course's edge and count as a fall.
+    pub course_half_width_m: f32,
     /// Largest heading change, degrees (45).
     pub max_turn_deg: f32,
     /// Motor temperature limit T_max, C (60).
@@ -115,6 +120,7 @@ enum Ending {
     Fell,
     Stuck,
     TimeLimit,
+    LeftCourse,
 }
 
 impl TrialTracker {
@@ -148,6 +154,11 @@ impl TrialTracker {
         self.drifted |=
             sample.lateral_m.abs() > rules.corridor_half_width_m || sample.turn_deg.abs() > rules.max_turn_deg;
         self.progress_m = sample.progress_m;
+        if sample.lateral_m.abs() > rules.course_half_width_m {
+            debug_assert!(self.drifted, "the course is wider than the corridor");
+            self.ended = Some((sample.time_s, Ending::LeftCourse));
+            return;
+        }
         if self.entered_s.is_none() && sample.progress_m >= rules.course_start_m {
             self.entered_s = Some(sample.time_s);
         }
@@ -184,6 +195,7 @@ impl TrialTracker {
         match ending {
             Some(Ending::Fell) => Outcome::Failed,
             Some(Ending::Stuck | Ending::TimeLimit) | None => Outcome::Stuck,
+            Some(Ending::LeftCourse) => Outcome::Drifting,
             Some(Ending::Crossed) if self.drifted => Outcome::Drifting,
             Some(Ending::Crossed) => Outcome::Success,
         }
@@ -290,6 +302,18 @@ mod tests {
         assert!(sideways.max_lateral_m > 0.5);
         let turned = trial(1.0, |_| 0.0, |time| if time > 4.0 { -50.0 } else { 0.0 }, |_| 30.0, None);
         assert_eq!(turned.outcome(), Outcome::Drifting);
+    }
+
+    #[test]
+    fn leaving_the_course_sideways_ends_the_trial_drifting_before_it_can_fall_off_the_edge() {
+        // 0.5 m/s sideways: past the course's 3 m at 6 s, before crossing (7.5 m) and the fall at 7 s.
+        let tracker = trial(1.0, |time| -0.5 * time, |_| 0.0, |_| 30.0, Some(7.0));
+        assert_eq!(tracker.outcome(), Outcome::Drifting);
+        assert!((tracker.ended_s().unwrap() - 6.0).abs() < 0.03, "{:?}", tracker.ended_s());
+        assert_eq!(tracker.traversal_s(), None);
+        // Hot: overheated still comes first.
+        let hot = trial(1.0, |time| 0.5 * time, |_| 0.0, |time| 58.0 + time, None);
+        assert_eq!(hot.outcome(), Outcome::Overheated);
     }
 
     #[test]

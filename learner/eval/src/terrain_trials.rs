@@ -101,6 +101,8 @@ pub const RULES: TrialRules = TrialRules {
     stuck_window_s: 10.0,
     stuck_progress_m: 0.5,
     corridor_half_width_m: 0.5,
+    // A metre inside the edge: the spawn offset (0.3 m) and half the robot's length (0.2 m) and more.
+    course_half_width_m: thermoloco_envs::terrain::COURSE_WIDTH_M / 2.0 - 1.0,
     max_turn_deg: 45.0,
     max_temperature_c: 60.0,
 };
