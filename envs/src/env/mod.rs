@@ -102,20 +102,6 @@ pub enum EndReason {
     BlowUp,
 }
 
-impl EndReason {
-    /// The reason's name in reports and on the wire (`time_out`, `base_contact`, `link_contact`,
-    /// `tilt`, `blow_up`).
-    pub fn name(self) -> &'static str {
-        match self {
-            EndReason::TimeOut => "time_out",
-            EndReason::BaseContact => "base_contact",
-            EndReason::LinkContact => "link_contact",
-            EndReason::Tilt => "tilt",
-            EndReason::BlowUp => "blow_up",
-        }
-    }
-}
-
 /// What a curriculum needs from a finished episode.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct EpisodeReport {

@@ -12,6 +12,20 @@ impl EpisodeReport {
     }
 }
 
+impl EndReason {
+    /// The reason's name in reports and on the wire (`time_out`, `base_contact`, `link_contact`,
+    /// `tilt`, `blow_up`).
+    pub fn name(self) -> &'static str {
+        match self {
+            EndReason::TimeOut => "time_out",
+            EndReason::BaseContact => "base_contact",
+            EndReason::LinkContact => "link_contact",
+            EndReason::Tilt => "tilt",
+            EndReason::BlowUp => "blow_up",
+        }
+    }
+}
+
 impl Env {
     /// Starts one policy step with the raw nominal actions (and residual actions in stage 2): the
     /// actions in, the PD targets set. The physics steps follow (`apply_pd`, then the world's step,

@@ -145,17 +145,6 @@ fn check_terrains(values: &[String], allowed: &[TerrainKind], default: &[Terrain
         .collect()
 }
 
-/// The steering called `value`, or `default` when unset.
-fn check_steering(value: Option<&str>, default: Steering) -> Result<Steering> {
-    let Some(value) = value else {
-        return Ok(default);
-    };
-    Steering::from_name(value).ok_or_else(|| {
-        let names: Vec<&str> = Steering::ALL.iter().map(|steering| steering.name()).collect();
-        invalid("steering", format!("unknown steering `{value}` (one of {})", names.join(", ")))
-    })
-}
-
 impl Scenario {
     /// Checks `parameters` for scenario `name`; names the parameter at fault. An unknown scenario
     /// is [`EvalError::NotFound`].
@@ -245,7 +234,7 @@ impl Scenario {
                     )?,
                     payload_kg: check_within("payload_kg", parameters.payload_kg, default.payload_kg, (0.0, 10.0))?,
                     speed: check_within("speed", parameters.speed, default.speed, speed_range)?,
-                    steering: check_steering(parameters.steering.as_deref(), default.steering)?,
+                    steering: Steering::from_parameter(parameters.steering.as_deref(), default.steering)?,
                     seed,
                     ..default
                 }))

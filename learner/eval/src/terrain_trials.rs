@@ -22,7 +22,7 @@ use thermoloco_envs::terrain::{TerrainConfig, TerrainKind};
 use thermoloco_envs::thermal::MOTOR_NAMES;
 use thermoloco_envs::{EndReason, EnvConfig, VecEnv};
 
-use crate::error::Result;
+use crate::error::{invalid, Result};
 use crate::long_course::heading_command;
 use crate::outcome::{Outcome, TrialRules, TrialSample, TrialTracker};
 use crate::scenario::{envs_from, hold_commands, step_policy, Control};
@@ -75,6 +75,18 @@ impl Steering {
     /// The steering called `name`, if any.
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|steering| steering.name() == name)
+    }
+
+    /// The request's `steering` parameter checked: `default` when unset, an invalid parameter
+    /// naming the field when unknown.
+    pub fn from_parameter(value: Option<&str>, default: Self) -> Result<Self> {
+        let Some(value) = value else {
+            return Ok(default);
+        };
+        Self::from_name(value).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|steering| steering.name()).collect();
+            invalid("steering", format!("unknown steering `{value}` (one of {})", names.join(", ")))
+        })
     }
 }
 
