@@ -125,6 +125,16 @@ impl ActingPolicy {
         }
     }
 
+    /// The HIM encoder's velocity estimates v_hat of `count` envs' histories [N, history], shape
+    /// [N, 3], in the critic's scaled units; `None` without an estimator and for a residual policy
+    /// (its rollouts keep the residual observations, not the frozen encoder's histories).
+    pub fn velocity_estimates(&self, histories: &[f32], count: usize) -> Option<Vec<f32>> {
+        match self {
+            ActingPolicy::Nominal { policy, .. } if policy.shape.estimator => Some(policy.encode(histories, count).0),
+            _ => None,
+        }
+    }
+
     /// One forward pass on `count` envs' histories [N, history] and residual observations [N, 73]
     /// (empty outside stage 2).
     pub fn act(&self, histories: &[f32], residual_observations: &[f32], count: usize) -> Acted {

@@ -36,13 +36,14 @@ pub fn markdown(scenario: &Scenario, reports: &Reports) -> String {
 }
 
 fn walk_table(text: &mut String, reports: &Reports) {
-    text.push_str("## Walking check\n\n| policy | mean speed (m/s) | speed error (m/s) | lateral speed (m/s) | yaw rate (rad/s) | heading drift (deg) | terminations | upright | passed |\n|---|---|---|---|---|---|---|---|---|\n");
+    text.push_str("## Walking check\n\n| policy | mean speed (m/s) | its own estimate (m/s) | speed error (m/s) | lateral speed (m/s) | yaw rate (rad/s) | heading drift (deg) | terminations | upright | passed |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for (name, report) in reports {
         if let PolicyReport::Walk(report) = report {
             let _ = writeln!(
                 text,
-                "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1} | {} | {:.3} | {} |",
+                "| {name} | {:.3} | {} | {:.3} | {:.3} | {:.3} | {:.1} | {} | {:.3} | {} |",
                 report.mean_speed,
+                report.mean_estimated_speed.map_or("-".to_string(), |speed| format!("{speed:.3}")),
                 report.mean_speed_error,
                 report.mean_abs_lateral_speed,
                 report.mean_abs_yaw_rate,
@@ -200,13 +201,14 @@ pub fn csv_files(scenario: &Scenario, reports: &Reports) -> BTreeMap<String, Vec
     let mut text = String::new();
     match scenario {
         Scenario::Walk(_) => {
-            text.push_str("policy,mean_speed,mean_speed_error,mean_abs_lateral_speed,mean_abs_yaw_rate,mean_heading_drift_deg,terminations,upright_fraction,passed\n");
+            text.push_str("policy,mean_speed,mean_estimated_speed,mean_speed_error,mean_abs_lateral_speed,mean_abs_yaw_rate,mean_heading_drift_deg,terminations,upright_fraction,passed\n");
             for (name, report) in reports {
                 if let PolicyReport::Walk(report) = report {
                     let _ = writeln!(
                         text,
-                        "{name},{},{},{},{},{},{},{},{}",
+                        "{name},{},{},{},{},{},{},{},{},{}",
                         report.mean_speed,
+                        report.mean_estimated_speed.map_or(String::new(), |speed| speed.to_string()),
                         report.mean_speed_error,
                         report.mean_abs_lateral_speed,
                         report.mean_abs_yaw_rate,

@@ -63,6 +63,10 @@ pub struct WalkReport {
     pub mean_speed_error: f32,
     /// Mean forward speed after the first 2 s, m/s.
     pub mean_speed: f32,
+    /// Mean of the policy's own forward-speed estimate (the HIM encoder's v_hat) over the same robots
+    /// and steps, m/s; none without an estimator. Far from `mean_speed`, the policy acts on a wrong
+    /// estimate of its speed rather than failing to reach the one it estimates.
+    pub mean_estimated_speed: Option<f32>,
     /// Robots whose episode terminated (base contact or tilt).
     pub terminations: usize,
     /// The terminations by reason (`base_contact`, `link_contact`, `tilt`, `blow_up`).
@@ -180,6 +184,7 @@ pub fn walk_watched(
             }
         }
     }
+    let mean_estimated_speed = mean_estimated_speed(policy, &rollout, settle, velocity_scale);
     let failures: Vec<_> =
         rollout.reports.iter().filter(|report| report.reason != thermoloco_envs::EndReason::TimeOut).collect();
     let terminations = failures.len();
@@ -205,6 +210,7 @@ pub fn walk_watched(
     Ok(WalkReport {
         mean_speed_error,
         mean_speed: (speed_sum / counted.max(1) as f64) as f32,
+        mean_estimated_speed,
         terminations,
         termination_reasons,
         first_termination_s,
@@ -218,6 +224,21 @@ pub fn walk_watched(
             && upright_fraction >= 1.0,
         check: check.clone(),
     })
+}
+
+/// Mean forward component of the encoder's velocity estimates over the rollout's steps from
+/// `settle` on, m/s (the estimates are in the critic's units, scaled by `velocity_scale`).
+fn mean_estimated_speed(policy: &ActingPolicy, rollout: &Rollout, settle: usize, velocity_scale: f32) -> Option<f32> {
+    let history = rollout.histories.len() / (rollout.steps * rollout.envs).max(1);
+    let counted = rollout.steps.saturating_sub(settle) * rollout.envs;
+    if counted == 0 {
+        return None;
+    }
+    let settled = &rollout.histories[settle * rollout.envs * history..];
+    let estimates = policy.velocity_estimates(settled, counted)?;
+    debug_assert_eq!(estimates.len(), counted * 3);
+    let forward_sum: f64 = estimates.chunks_exact(3).map(|estimate| f64::from(estimate[0])).sum();
+    Some((forward_sum / counted as f64) as f32 / velocity_scale)
 }
 
 /// One checkpoint of a run and its walking check.
@@ -348,5 +369,50 @@ mod tests {
         assert!((lateral - 0.03).abs() < 1e-6, "{lateral}");
         assert!((yaw_rate - 0.2).abs() < 1e-6, "{yaw_rate}");
         assert!(yaw_rate > MAX_MEAN_YAW_RATE);
+    }
+
+    /// A 2-input policy whose encoder passes its first history value through as the forward
+    /// estimate (identity weights on positive values, ELU's identity range).
+    fn pass_through_policy() -> ActingPolicy {
+        use thermoloco_actor::{NamedTensors, NominalPolicy, PolicyShape, Tensor};
+        let shape = PolicyShape {
+            frame_size: 1,
+            history_size: 2,
+            encoder_hidden: vec![1],
+            actor_hidden: vec![1],
+            estimator: true,
+        };
+        let mut tensors = NamedTensors::new();
+        let mut put = |name: &str, rows: usize, columns: usize, first: f32| {
+            let mut values = vec![0.0; rows * columns.max(1)];
+            values[0] = first;
+            let shape = if columns == 0 { vec![rows] } else { vec![rows, columns] };
+            tensors.insert(name.to_string(), Tensor { shape, values });
+        };
+        let encoder = shape.encoder_sizes();
+        for (index, pair) in encoder.windows(2).enumerate() {
+            put(&format!("encoder.{index}.weight"), pair[1], pair[0], 1.0);
+            put(&format!("encoder.{index}.bias"), pair[1], 0, 0.0);
+        }
+        let actor = shape.actor_sizes();
+        for (index, pair) in actor.windows(2).enumerate() {
+            put(&format!("actor.{index}.weight"), pair[1], pair[0], 0.0);
+            put(&format!("actor.{index}.bias"), pair[1], 0, 0.0);
+        }
+        put("std", thermoloco_envs::layout::NUM_JOINTS, 0, 1.0);
+        let policy = NominalPolicy::from_tensors(shape, &tensors).unwrap();
+        ActingPolicy::Nominal { policy, stage: Stage::Nominal }
+    }
+
+    #[test]
+    fn the_estimated_speed_is_the_mean_forward_estimate_after_the_settling_steps_in_m_per_s() {
+        // 3 steps x 2 robots; histories [T, N, 2] whose first value the encoder estimates as v_x
+        // (scaled): steps 1 and 2 hold 0.4, 0.8, 1.2, 1.6 -> mean 1.0 scaled, 0.5 m/s at scale 2.
+        let histories = vec![9.0, 0.0, 9.0, 0.0, 0.4, 0.0, 0.8, 0.0, 1.2, 0.0, 1.6, 0.0];
+        let rollout = Rollout { steps: 3, envs: 2, histories, ..Default::default() };
+        let policy = pass_through_policy();
+        let estimate = mean_estimated_speed(&policy, &rollout, 1, 2.0).unwrap();
+        assert!((estimate - 0.5).abs() < 1e-6, "{estimate}");
+        assert_eq!(mean_estimated_speed(&policy, &rollout, 3, 2.0), None, "no step after settling");
     }
 }
