@@ -96,3 +96,52 @@ fn without_heading_mode_the_drawn_yaw_rate_is_held_while_the_robot_turns() {
     let held: Vec<f32> = envs.envs().iter().map(|env| env.commands()[2]).collect();
     assert_eq!(held, drawn);
 }
+
+#[test]
+fn a_heading_share_below_one_mixes_steered_and_held_yaw_commands() {
+    const MIXED: usize = 40;
+    let build = |share: f32| {
+        let mut config = EnvConfig {
+            num_envs: MIXED,
+            seed: 11,
+            terrain: TerrainConfig::flat(),
+            randomization: RandomizationConfig::none(),
+            ..EnvConfig::default()
+        };
+        config.commands.heading_command = true;
+        config.commands.heading_share = share;
+        config.commands.resample_interval_s = 100.0;
+        config.sim.episode_length_s = 100.0;
+        VecEnv::new(config, 1).unwrap()
+    };
+    let actions = vec![0.0; MIXED * 12];
+    let mut steered_counts = Vec::new();
+    for share in [0.0, 0.5] {
+        let mut envs = build(share);
+        let drawn: Vec<f32> = envs.envs().iter().map(|env| env.commands()[2]).collect();
+        turn_to(&mut envs, &[0.5; MIXED]);
+        envs.step(&actions, None).unwrap();
+        let mut steered = 0;
+        for ((env, first), yaw) in envs.envs().iter().zip(&drawn).zip(yaws(&envs)) {
+            let command = env.commands()[2];
+            if command == *first {
+                continue;
+            }
+            // A steered env's target is twice its first command (it faced heading 0, unclipped).
+            let expected = 0.5 * wrap(2.0 * first - yaw);
+            assert!((command - expected).abs() < 1e-4, "{command} against {expected}");
+            steered += 1;
+        }
+        steered_counts.push(steered);
+    }
+    assert_eq!(steered_counts[0], 0, "a share of 0 holds every drawn rate");
+    assert!((8..=32).contains(&steered_counts[1]), "about half of {MIXED} should steer: {steered_counts:?}");
+}
+
+#[test]
+fn a_heading_share_outside_zero_to_one_is_refused_by_name() {
+    let mut config = EnvConfig::default();
+    config.commands.heading_share = 1.5;
+    let message = config.validate().unwrap_err().to_string();
+    assert!(message.contains("commands.heading_share"), "{message}");
+}

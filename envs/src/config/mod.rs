@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::checks::{non_negative, positive, range};
+use crate::checks::{non_negative, positive, range, within};
 use crate::error::{invalid, EnvError, Result};
 use crate::layout::{LayoutOptions, ObservationLayout, Stage};
 use crate::terrain::TerrainConfig;
@@ -115,6 +115,7 @@ impl EnvConfig {
         range("commands.lin_vel_x", self.commands.lin_vel_x)?;
         range("commands.lin_vel_y", self.commands.lin_vel_y)?;
         range("commands.ang_vel_yaw", self.commands.ang_vel_yaw)?;
+        within("commands.heading_share", self.commands.heading_share, 0.0, 1.0)?;
         let randomization = &self.randomization;
         non_negative("randomization.com_shift_m", randomization.com_shift_m)?;
         range("randomization.added_mass_kg", randomization.added_mass_kg)?;
@@ -239,6 +240,9 @@ pub struct CommandConfig {
     /// every policy step the yaw-rate command is 0.5 times the heading error, clipped to
     /// `ang_vel_yaw`.
     pub heading_command: bool,
+    /// Heading mode only: the share of resamples that draw a target heading, the rest drawing a
+    /// yaw rate and holding it (Isaac Lab's `rel_heading_envs`; 1, every resample).
+    pub heading_share: f32,
 }
 
 impl Default for CommandConfig {
@@ -250,6 +254,7 @@ impl Default for CommandConfig {
             ang_vel_yaw: [-2.0, 2.0],
             zero_below: 0.2,
             heading_command: false,
+            heading_share: 1.0,
         }
     }
 }

@@ -23,13 +23,17 @@ fn wrap_to_pi(angle: f32) -> f32 {
 
 impl Env {
     /// Draws a new command; `yaw` is the base's heading now, rad. Without heading mode the yaw
-    /// rate is drawn from its range; with it a target heading is drawn from U[-pi, pi] and the
-    /// yaw rate follows from [`heading_yaw_rate`]. Planar commands under `zero_below` are zeroed.
+    /// rate is drawn from its range; with it (in a `heading_share` of the resamples) a target
+    /// heading is drawn from U[-pi, pi] and the yaw rate follows from [`heading_yaw_rate`].
+    /// Planar commands under `zero_below` are zeroed.
     pub(super) fn sample_commands(&mut self, shared: &EnvShared, yaw: f32) {
         let commands = &shared.config.commands;
         let vx = sample(&mut self.rng, commands.lin_vel_x);
         let vy = sample(&mut self.rng, commands.lin_vel_y);
-        let yaw_rate = if commands.heading_command {
+        // A share of 1 draws nothing, so the random stream of a heading-only run stays as it was.
+        self.steering_to_heading = commands.heading_command
+            && (commands.heading_share >= 1.0 || sample(&mut self.rng, [0.0, 1.0]) < commands.heading_share);
+        let yaw_rate = if self.steering_to_heading {
             self.target_heading = sample(&mut self.rng, [-PI, PI]);
             heading_yaw_rate(self.target_heading, yaw, commands.ang_vel_yaw)
         } else {
@@ -39,14 +43,13 @@ impl Env {
         self.commands = if planar_small { [0.0, 0.0, yaw_rate] } else { [vx, vy, yaw_rate] };
     }
 
-    /// In heading mode, recomputes the yaw-rate command from the base's heading `yaw` (rad) now;
-    /// without it, leaves the command as drawn.
+    /// When this resample steers to a heading, recomputes the yaw-rate command from the base's
+    /// heading `yaw` (rad) now; otherwise leaves the command as drawn.
     pub(super) fn steer_to_heading(&mut self, shared: &EnvShared, yaw: f32) {
-        let commands = &shared.config.commands;
-        if !commands.heading_command {
+        if !self.steering_to_heading {
             return;
         }
-        self.commands[2] = heading_yaw_rate(self.target_heading, yaw, commands.ang_vel_yaw);
+        self.commands[2] = heading_yaw_rate(self.target_heading, yaw, shared.config.commands.ang_vel_yaw);
     }
 }
 

@@ -176,6 +176,8 @@ pub struct Env {
     commands: [f32; 3],
     /// The heading the yaw command steers to in heading mode, rad (world z).
     target_heading: f32,
+    /// Whether this resample steers to `target_heading` (heading mode, `heading_share`).
+    steering_to_heading: bool,
     episode_step: u32,
     steps_since_push: u32,
     external_force: Vector,
@@ -246,6 +248,7 @@ impl Env {
             spawn_xy: [0.0; 2],
             commands: [0.0; 3],
             target_heading: 0.0,
+            steering_to_heading: false,
             episode_step: 0,
             steps_since_push: 0,
             external_force: Vector::ZERO,
