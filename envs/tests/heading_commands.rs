@@ -13,14 +13,20 @@ use thermoloco_envs::{EnvConfig, VecEnv};
 const ENVS: usize = 6;
 
 fn envs(heading_command: bool) -> VecEnv {
+    envs_with(ENVS, 5, heading_command, 1.0)
+}
+
+/// `num_envs` envs on flat ground without randomisation, one command per 100 s episode.
+fn envs_with(num_envs: usize, seed: u64, heading_command: bool, heading_share: f32) -> VecEnv {
     let mut config = EnvConfig {
-        num_envs: ENVS,
-        seed: 5,
+        num_envs,
+        seed,
         terrain: TerrainConfig::flat(),
         randomization: RandomizationConfig::none(),
         ..EnvConfig::default()
     };
     config.commands.heading_command = heading_command;
+    config.commands.heading_share = heading_share;
     config.commands.resample_interval_s = 100.0;
     config.sim.episode_length_s = 100.0;
     VecEnv::new(config, 1).unwrap()
@@ -100,24 +106,10 @@ fn without_heading_mode_the_drawn_yaw_rate_is_held_while_the_robot_turns() {
 #[test]
 fn a_heading_share_below_one_mixes_steered_and_held_yaw_commands() {
     const MIXED: usize = 40;
-    let build = |share: f32| {
-        let mut config = EnvConfig {
-            num_envs: MIXED,
-            seed: 11,
-            terrain: TerrainConfig::flat(),
-            randomization: RandomizationConfig::none(),
-            ..EnvConfig::default()
-        };
-        config.commands.heading_command = true;
-        config.commands.heading_share = share;
-        config.commands.resample_interval_s = 100.0;
-        config.sim.episode_length_s = 100.0;
-        VecEnv::new(config, 1).unwrap()
-    };
     let actions = vec![0.0; MIXED * 12];
     let mut steered_counts = Vec::new();
     for share in [0.0, 0.5] {
-        let mut envs = build(share);
+        let mut envs = envs_with(MIXED, 11, true, share);
         let drawn: Vec<f32> = envs.envs().iter().map(|env| env.commands()[2]).collect();
         turn_to(&mut envs, &[0.5; MIXED]);
         envs.step(&actions, None).unwrap();
