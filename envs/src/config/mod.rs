@@ -236,9 +236,8 @@ pub struct CommandConfig {
     /// Planar commands with a norm below this are zeroed, m/s (0.2, legged_gym).
     pub zero_below: f32,
     /// Heading mode (legged_gym's and HIMLoco's `heading_command`; default off, the paper's literal
-    /// reading): each resample draws a target heading from U[-pi, pi] instead of a yaw rate, and
-    /// every policy step the yaw-rate command is 0.5 times the heading error, clipped to
-    /// `ang_vel_yaw`.
+    /// reading): each resample draws a target heading from U[-pi, pi], and every policy step the
+    /// yaw-rate command is 0.5 times the heading error, clipped to `ang_vel_yaw`.
     pub heading_command: bool,
     /// Heading mode only: the share of resamples that draw a target heading, the rest drawing a
     /// yaw rate and holding it (Isaac Lab's `rel_heading_envs`; 1, every resample).
