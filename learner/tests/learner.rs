@@ -341,7 +341,7 @@ fn the_pipeline_runs_every_stage_and_resumes_where_it_stopped() {
 
 #[test]
 fn the_shipped_policies_walk_as_their_provenance_says_on_a_few_robots() {
-    // On 64 robots (RESULTS.md, section 9) `nlp` passes the walking check; `default` tracks the
+    // On 64 robots (RESULTS.md, section 9) `nlp-frictionless` passes the walking check; `default` tracks the
     // forward speed (error 0.089 m/s) but turns at 0.078 rad/s, above the check's 0.05 rad/s yaw
     // bound, so it does not pass; `ours` (the residual on the joint-loss nominal, section 14) passes
     // (2 robots: error 0.086 m/s, yaw rate 0.022 rad/s); `mtp`, which observes temperature, walks
@@ -349,9 +349,13 @@ fn the_shipped_policies_walk_as_their_provenance_says_on_a_few_robots() {
     // section 16). Their speed error and yaw rate are mostly a steady bias, so two robots show the
     // same, and a regression in the envs, the observation layout (the MTP's temperatures too) or the
     // actor's forward pass (the residual's on its frozen nominal too) shows up here.
-    for (policy, motor_c, passes_yaw_bound) in
-        [("default", "30", false), ("nlp", "30", true), ("ours", "30", true), ("mtp", "58", true)]
-    {
+    for (policy, motor_c, passes_yaw_bound) in [
+        ("default", "30", false),
+        ("nlp", "30", true),
+        ("nlp-frictionless", "30", true),
+        ("ours", "30", true),
+        ("mtp", "58", true),
+    ] {
         let dir = scratch(&format!("{policy}-walk"));
         std::fs::create_dir_all(&dir).unwrap();
         let json = dir.join("walk.json");

@@ -115,7 +115,7 @@ fn the_evaluator_beside_the_learner_serves_the_same_tls_and_token() {
         let mut client = evaluator_client::connect(&url, "sesame", Some(&trusted)).await.unwrap();
         let names: Vec<String> =
             evaluator_client::list_policies(&mut client).await.unwrap().into_iter().map(|policy| policy.name).collect();
-        assert_eq!(names, ["default", "nlp", "ours", "mtp"]);
+        assert_eq!(names, ["default", "nlp", "ours", "mtp", "nlp-frictionless"]);
         let mut stranger = evaluator_client::connect(&url, "open", Some(&trusted)).await.unwrap();
         let refused = evaluator_client::list_policies(&mut stranger).await.unwrap_err();
         let evaluator_client::ClientError::Status(status) = refused else { panic!("{refused}") };

@@ -13,6 +13,9 @@ pub const DEFAULT: &str = "default";
 /// The name that stands for the shipped terrain nominal policy (NLP), which `--nominal nlp` freezes for stage 2.
 pub const NLP: &str = "nlp";
 
+/// The name that stands for the first terrain nominal, trained on frictionless joints, kept for comparison.
+pub const NLP_FRICTIONLESS: &str = "nlp-frictionless";
+
 /// The name that stands for the shipped thermal residual policy (Ours), which carries its frozen nominal.
 pub const OURS: &str = "ours";
 
@@ -48,9 +51,15 @@ macro_rules! shipped {
 
 /// Every shipped policy: the flat default (learner/policies/default/PROVENANCE.md), the terrain
 /// nominal (learner/policies/nlp/PROVENANCE.md), the residual on the joint-loss nominal
-/// (learner/policies/ours/PROVENANCE.md) and the MTP baseline (learner/policies/mtp/PROVENANCE.md).
-const SHIPPED: [ShippedPolicy; 4] =
-    [shipped!(DEFAULT, "default"), shipped!(NLP, "nlp"), shipped!(OURS, "ours"), shipped!(MTP, "mtp")];
+/// (learner/policies/ours/PROVENANCE.md), the MTP baseline (learner/policies/mtp/PROVENANCE.md)
+/// and the first terrain nominal (learner/policies/nlp-frictionless/PROVENANCE.md).
+const SHIPPED: [ShippedPolicy; 5] = [
+    shipped!(DEFAULT, "default"),
+    shipped!(NLP, "nlp"),
+    shipped!(OURS, "ours"),
+    shipped!(MTP, "mtp"),
+    shipped!(NLP_FRICTIONLESS, "nlp-frictionless"),
+];
 
 /// The names of every shipped policy.
 pub fn names() -> impl Iterator<Item = &'static str> {
@@ -76,7 +85,7 @@ mod tests {
 
     #[test]
     fn every_shipped_policy_loads_and_verifies_without_its_critic() {
-        for name in [DEFAULT, NLP] {
+        for name in [DEFAULT, NLP, NLP_FRICTIONLESS] {
             let policy = load(Path::new(name)).unwrap();
             assert!(policy.tensors.contains_key("net.std"), "{name}");
             assert!(policy.tensors.contains_key("net.encoder.0.weight"), "{name}");

@@ -192,7 +192,7 @@ mod tests {
     fn the_embedded_policies_are_listed_and_load() {
         let catalog = Catalog::new(None);
         let names: Vec<String> = catalog.list().into_iter().map(|entry| entry.name).collect();
-        assert_eq!(names, ["default", "nlp", "ours", "mtp"]);
+        assert_eq!(names, ["default", "nlp", "ours", "mtp", "nlp-frictionless"]);
         let (_, trained, entry) = catalog.load("nlp").unwrap();
         assert_eq!(entry.stage, "nominal");
         assert!(entry.iteration > 0 && entry.embedded);

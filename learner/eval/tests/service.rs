@@ -226,7 +226,7 @@ async fn bad_requests_get_their_status_naming_the_field_and_the_server_keeps_ser
     let policies = client::list_policies(&mut client).await.unwrap();
     assert_eq!(
         policies.iter().map(|policy| policy.name.as_str()).collect::<Vec<_>>(),
-        ["default", "nlp", "ours", "mtp"]
+        ["default", "nlp", "ours", "mtp", "nlp-frictionless"]
     );
 }
 
