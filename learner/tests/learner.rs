@@ -341,7 +341,8 @@ fn the_pipeline_runs_every_stage_and_resumes_where_it_stopped() {
 
 #[test]
 fn the_shipped_policies_walk_as_their_provenance_says_on_a_few_robots() {
-    // On 64 robots (RESULTS.md, section 9) `nlp-frictionless` passes the walking check; `default` tracks the
+    // On 64 robots (RESULTS.md, section 9) `nlp` (the joint-loss nominal's iteration 2710; 2 robots:
+    // error 0.071 m/s, yaw rate 0.024 rad/s) and `nlp-frictionless` pass the walking check; `default` tracks the
     // forward speed (error 0.089 m/s) but turns at 0.078 rad/s, above the check's 0.05 rad/s yaw
     // bound, so it does not pass; `ours` (the residual on the joint-loss nominal, section 14) passes
     // (2 robots: error 0.086 m/s, yaw rate 0.022 rad/s); `mtp`, which observes temperature, walks
